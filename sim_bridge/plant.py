@@ -1,0 +1,422 @@
+"""The MuJoCo plant of the bench: the TPM of models/tpm.xml with its sensors and foot checks.
+
+`Plant` wraps one mujoco model/data pair (no global state):
+
+- load: `Plant(PlantConfig(...))`; `mass_scale` / `length_scale` (one factor per link:
+  shank, thigh, torso) edit the MJCF before it is compiled, so masses, link lengths, COM
+  positions, sites and child-body positions scale together (rotational inertia stays 1e-6).
+- `reset(q, qd)` sets the state (time 0) and returns the first `Measurement`.
+- `step(tau)` applies a torque command for one timestep (1 ms) and returns a `StepReport`
+  (the ground force over that step, foot checks) plus the next `Measurement`.
+  * actuation delay: a FIFO of `delay_steps = actuation_delay_ms / dt` torque commands;
+    the FIFO starts filled with `tau_fill` (reset argument, default zeros).
+  * commands are clamped to the actuator range (+-250 N m) as MuJoCo does; `tau` in the log
+    is the controller's command, `tau_applied` what reached the joints.
+  * pushes: a horizontal force at a body's COM through `xfrc_applied` for every step whose
+    start time lies in [t_s, t_s + duration_s); the impulse is exactly F * n_steps * dt.
+- encoder model: "ideal" (q, qd as simulated) or "mit" (MIT mini-cheetah CAN ranges of
+  SPEC section 7: position +-12.5 rad in 16 bits, velocity +-65 rad/s in 12 bits,
+  x_int = round((x - min)(2^bits - 1)/(max - min)) clamped, decoded back); velocity noise
+  N(0, velocity_noise_std) is added before quantisation.  The controller sees only these.
+
+Ground force, independent of any controller model: the COM velocity v is measured before
+and after each step, c_ddot = (v1 - v0) / dt, and f = m (c_ddot + g z_hat) - F_push (the
+push acts on the robot directly, not through the foot).  Foot checks on every step, with
+tolerances (`PlantConfig.foot_tol_n`, `foot_tol_nm`) because c_ddot is the step-average of
+the acceleration while a controller constrains its value at the tick start:
+    lifted:  f_z < -tol_n                         (counted as tipped)
+    tipped:  lifted or |tau_ankle| > d_max f_z + tol_nm
+    slipped: |f_x| > mu f_z + tol_n
+tau_ankle is the applied ankle motor torque; a joint-limit stop torque is not added, since
+touching a limit already fails a run.
+
+run.npz (written by `Recorder`): row k is tick k at time t[k].  The state columns are the
+plant state at t[k] (what the controller was given, through the encoder, is q_meas/qd_meas);
+the controller columns are its output for that tick; the force columns cover the step
+[t[k], t[k] + dt] driven by tau_applied[k].  N = number of ticks.
+
+    t            (N,)   s       tick time
+    q, qd        (N,3)  rad, rad/s   true joint state (STYLEGUIDE relative CCW angles)
+    q_meas       (N,3)  rad     encoder output given to the controller
+    qd_meas      (N,3)  rad/s
+    tau          (N,3)  N m     controller command (StepOutput.tau)
+    tau_applied  (N,3)  N m     torque applied over the step (after delay FIFO and clamp)
+    com          (N,2)  m       true COM [x_c, z_c] relative to the ankle
+    com_vel      (N,2)  m/s     true COM velocity
+    torso        (N,)   rad     true torso elevation theta3 = q1 + q2 + q3
+    lc_plant     (N,)   kg m^2/s  true centroidal angular momentum about +y (ALIP sign)
+    L_plant      (N,)   kg m^2/s  true angular momentum about the ankle, +y
+    f_ground     (N,2)  N       ground force on the robot [f_x, f_z] over the step
+    tipped, slipped, lifted (N,) bool  foot checks of the step (see above)
+    limit_hit    (N,3)  bool    joint within 1e-3 rad of (or past) a limit at t[k]
+    branch_flip  (N,)   bool    knee q2 <= 0 (mirror posture) at t[k]
+    push_force   (N,)   N       horizontal push force applied over the step (signed, +x)
+    h_ref        (N,)   m       COM height reference given to the controller
+    torso_ref    (N,)   rad     torso reference given to the controller
+    mode, faults, mpc_code, mpc_iters (N,) int   StepOutput fields
+    mpc_grad_norm, solve_us (N,) float;  mpc_solved (N,) bool
+    alip         (N,2)  controller's measured [x_c, L]
+    plan         (N,2)  controller's planned [L_c, u_a]
+    com_ctrl     (N,2)  controller's measured [x_c, z_c]   (StepOutput.com)
+    lc           (N,)   controller's measured L_c          (StepOutput.lc)
+  scalars / metadata (0-d or small arrays):
+    dt, mass (plant total), g, mu, d_max, tau_max, q_lo (3,), q_hi (3,),
+    mass_scale (3,), length_scale (3,), actuation_delay_ms, encoder (str), seed
+"""
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import mujoco
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+MODEL_PATH = REPO / "models" / "tpm.xml"
+
+LINKS = ("shank", "thigh", "torso")
+JOINTS = ("ankle", "knee", "hip")
+NOMINAL_Q = np.array([0.938072446795394, 1.3836546090503896, -0.7509307290508871])
+
+# MIT mini-cheetah CAN ranges (SPEC section 7)
+MIT_P_RANGE = (-12.5, 12.5)
+MIT_P_BITS = 16
+MIT_V_RANGE = (-65.0, 65.0)
+MIT_V_BITS = 12
+
+LIMIT_MARGIN_RAD = 1e-3
+
+
+def _vec3(x: float | Sequence[float], name: str) -> np.ndarray:
+    a = np.broadcast_to(np.asarray(x, dtype=float), (3,)).copy()
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite, got {x!r}")
+    return a
+
+
+@dataclass
+class PlantConfig:
+    """Plant options ([plant] table of a scenario, already drawn for one run)."""
+    mass_scale: Sequence[float] = (1.0, 1.0, 1.0)      # per link: shank, thigh, torso
+    length_scale: Sequence[float] = (1.0, 1.0, 1.0)
+    actuation_delay_ms: float = 0.0                    # whole multiples of the timestep
+    encoder: str = "ideal"                             # "ideal" or "mit"
+    velocity_noise_std: float = 0.0                    # rad/s, added before quantisation
+    seed: int = 0                                      # noise generator seed
+    mu: float = 0.8                                    # foot friction coefficient
+    d_max: float = 0.1                                 # foot half length (m)
+    foot_tol_n: float = 0.5                            # force tolerance (N), ~0.13 % of m g
+    foot_tol_nm: float = 0.05                          # ankle torque tolerance (N m)
+    model_path: str | None = None                      # default: models/tpm.xml
+
+
+@dataclass
+class PushSpec:
+    """A horizontal force at a body's COM: force_n signed along +x."""
+    t_s: float
+    force_n: float
+    duration_s: float
+    body: str = "torso"
+
+
+@dataclass
+class Measurement:
+    t: float
+    q: np.ndarray            # (3,) sensed (encoder model) joint angles, rad
+    qd: np.ndarray           # (3,) sensed joint velocities, rad/s
+    q_true: np.ndarray       # (3,)
+    qd_true: np.ndarray      # (3,)
+    com: np.ndarray          # (2,) [x_c, z_c], m
+    com_vel: np.ndarray      # (2,) m/s
+    torso: float             # rad, theta3
+    lc: float                # centroidal angular momentum about +y, kg m^2/s
+    L: float                 # angular momentum about the ankle, +y
+    limit_hit: np.ndarray    # (3,) bool
+    branch_flip: bool
+
+
+@dataclass
+class StepReport:
+    tau_applied: np.ndarray  # (3,) N m over the step
+    push_force: float        # N along +x over the step
+    f_ground: np.ndarray     # (2,) [f_x, f_z] N
+    tipped: bool
+    slipped: bool
+    lifted: bool
+
+
+def scale_mjcf(xml_text: str, mass_scale: Sequence[float],
+               length_scale: Sequence[float]) -> str:
+    """Return the TPM MJCF with link masses and lengths scaled (one factor per link)."""
+    ms = _vec3(mass_scale, "mass_scale")
+    ls = _vec3(length_scale, "length_scale")
+    if np.any(ms <= 0) or np.any(ls <= 0):
+        raise ValueError("mass_scale and length_scale must be positive")
+    root = ET.fromstring(xml_text)
+    bodies = {b.get("name"): b for b in root.iter("body")}
+
+    def scaled(text: str, s: float) -> str:
+        return " ".join(repr(float(v) * s) for v in text.split())
+
+    for i, name in enumerate(LINKS):
+        body = bodies[name]
+        inertial = body.find("inertial")
+        assert inertial is not None, f"body {name} needs an <inertial>"
+        inertial.set("mass", repr(float(inertial.get("mass")) * ms[i]))
+        inertial.set("pos", scaled(inertial.get("pos"), ls[i]))
+        for g in body.findall("geom"):
+            if g.get("fromto"):
+                g.set("fromto", scaled(g.get("fromto"), ls[i]))
+            elif g.get("pos"):
+                g.set("pos", scaled(g.get("pos"), ls[i]))
+        for s in body.findall("site"):
+            s.set("pos", scaled(s.get("pos"), ls[i]))
+        for child in body.findall("body"):      # next link starts at this link's tip
+            child.set("pos", scaled(child.get("pos"), ls[i]))
+    return ET.tostring(root, encoding="unicode")
+
+
+def load_model(mass_scale: Sequence[float] = (1, 1, 1), length_scale: Sequence[float] = (1, 1, 1),
+               model_path: str | Path | None = None) -> mujoco.MjModel:
+    text = Path(model_path or MODEL_PATH).read_text()
+    if np.any(_vec3(mass_scale, "mass_scale") != 1) or np.any(
+            _vec3(length_scale, "length_scale") != 1):
+        text = scale_mjcf(text, mass_scale, length_scale)
+    return mujoco.MjModel.from_xml_string(text)
+
+
+def mit_quantise(x: Sequence[float] | np.ndarray, lo: float, hi: float,
+                 bits: int) -> np.ndarray:
+    """Encode to the MIT integer and decode back to float.
+
+    x_int = round((x - min)(2^bits - 1)/(max - min)), with x clamped to [min, max] first
+    and round half up (floor(v + 0.5)), so the integer lies in [0, 2^bits - 1].
+    """
+    n = float((1 << bits) - 1)
+    span = hi - lo
+    out = np.empty(len(x))
+    for i, v in enumerate(x):
+        v = min(max(float(v), lo), hi)
+        out[i] = math.floor((v - lo) * n / span + 0.5) * span / n + lo
+    return out
+
+
+def stance_q(model: mujoco.MjModel, h: float = 0.9, torso: float = math.pi / 2,
+             q_guess: Sequence[float] = NOMINAL_Q) -> np.ndarray:
+    """Joint angles with x_c = 0, z_c = h and theta3 = torso, by Newton from q_guess."""
+    d = mujoco.MjData(model)
+    th = np.array([q_guess[0], q_guess[0] + q_guess[1]], dtype=float)
+    jac = np.zeros((3, model.nv))
+    for _ in range(50):
+        q = np.array([th[0], th[1] - th[0], torso - th[1]])
+        d.qpos[:] = q
+        mujoco.mj_kinematics(model, d)
+        mujoco.mj_comPos(model, d)
+        c = d.subtree_com[1]
+        r = np.array([c[0], c[2] - h])
+        if np.max(np.abs(r)) < 1e-13:
+            break
+        mujoco.mj_jacSubtreeCom(model, d, jac, 1)
+        # dq/dtheta: q1 = th1, q2 = th2 - th1, q3 = torso - th2
+        dq = np.array([[1.0, 0.0], [-1.0, 1.0], [0.0, -1.0]])
+        j = jac[[0, 2], :] @ dq
+        th = th - np.linalg.solve(j, r)
+    return np.array([th[0], th[1] - th[0], torso - th[1]])
+
+
+class Plant:
+    """MuJoCo TPM with actuation delay, encoder model, pushes and foot/limit checks."""
+
+    def __init__(self, config: PlantConfig | None = None) -> None:
+        self.cfg = cfg = config or PlantConfig()
+        if cfg.encoder not in ("ideal", "mit"):
+            raise ValueError(f"encoder must be 'ideal' or 'mit', got {cfg.encoder!r}")
+        self.model = load_model(cfg.mass_scale, cfg.length_scale, cfg.model_path)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.dt = float(m.opt.timestep)
+        self.g = -float(m.opt.gravity[2])
+        self.mass = float(m.body_subtreemass[1])
+        self.q_lo = m.jnt_range[:, 0].copy()
+        self.q_hi = m.jnt_range[:, 1].copy()
+        self.tau_max = m.actuator_ctrlrange[:, 1].copy()
+        self._lo_m = [float(v) + LIMIT_MARGIN_RAD for v in self.q_lo]
+        self._hi_m = [float(v) - LIMIT_MARGIN_RAD for v in self.q_hi]
+        steps = cfg.actuation_delay_ms * 1e-3 / self.dt
+        self.delay_steps = int(round(steps))
+        if abs(steps - self.delay_steps) > 1e-9 or self.delay_steps < 0:
+            raise ValueError(f"actuation_delay_ms={cfg.actuation_delay_ms} is not a "
+                             f"non-negative multiple of the {self.dt * 1e3:g} ms timestep")
+        self.body_ids = {n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in LINKS}
+        self.rng = np.random.default_rng(cfg.seed)
+        self.pushes: list[PushSpec] = []
+        self.fifo: deque[np.ndarray] = deque()
+        self.measurement: Measurement | None = None
+        self._k = 0
+        d = self.data                       # cached views (valid while data lives)
+        self._qpos, self._qvel = d.qpos, d.qvel
+        self._scom, self._svel, self._samom = d.subtree_com, d.subtree_linvel, d.subtree_angmom
+
+    # ---- state ----
+    def reset(self, q: Sequence[float], qd: Sequence[float] = (0.0, 0.0, 0.0),
+              tau_fill: Sequence[float] | None = None,
+              pushes: Sequence[PushSpec] = ()) -> Measurement:
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        d.qpos[:] = _vec3(q, "q")
+        d.qvel[:] = _vec3(qd, "qd")
+        self._k = 0
+        fill = np.zeros(3) if tau_fill is None else _vec3(tau_fill, "tau_fill")
+        self.fifo = deque(fill.copy() for _ in range(self.delay_steps))
+        for p in pushes:
+            if p.body not in self.body_ids:
+                raise ValueError(f"push body {p.body!r} not in {LINKS}")
+        self.pushes = list(pushes)
+        self.rng = np.random.default_rng(self.cfg.seed)
+        mujoco.mj_forward(self.model, d)
+        self.measurement = self._measure()
+        return self.measurement
+
+    @property
+    def t(self) -> float:
+        return self._k * self.dt
+
+    def _com_state(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """COM [x, z], its velocity and L_c (+y) from the current (forwarded) data."""
+        mujoco.mj_subtreeVel(self.model, self.data)
+        c = self._scom[1]
+        v = self._svel[1]
+        # subtree_angmom is about the COM in world axes; its y component is the ALIP's +y
+        return np.array([c[0], c[2]]), np.array([v[0], v[2]]), float(self._samom[1, 1])
+
+    def _measure(self) -> Measurement:
+        q = self._qpos.copy()
+        qd = self._qvel.copy()
+        com, vel, lc = self._com_state()
+        L = lc + self.mass * (com[1] * vel[0] - com[0] * vel[1])
+        qd_s = qd
+        if self.cfg.velocity_noise_std > 0:
+            qd_s = qd + self.rng.normal(0.0, self.cfg.velocity_noise_std, 3)
+        if self.cfg.encoder == "mit":
+            q_s = mit_quantise(q, *MIT_P_RANGE, MIT_P_BITS)
+            qd_s = mit_quantise(qd_s, *MIT_V_RANGE, MIT_V_BITS)
+        else:
+            q_s = q
+        q1, q2, q3 = float(q[0]), float(q[1]), float(q[2])
+        lo, hi = self._lo_m, self._hi_m
+        limit = np.array([q1 < lo[0] or q1 > hi[0], q2 < lo[1] or q2 > hi[1],
+                          q3 < lo[2] or q3 > hi[2]])
+        return Measurement(t=self._k * self.dt, q=q_s, qd=qd_s, q_true=q, qd_true=qd,
+                           com=com, com_vel=vel, torso=q1 + q2 + q3, lc=lc,
+                           L=float(L), limit_hit=limit, branch_flip=q2 <= 0.0)
+
+    # ---- stepping ----
+    def push_force_at(self, t: float) -> dict[str, float]:
+        """Horizontal force per body for a step starting at time t."""
+        out: dict[str, float] = {}
+        eps = 1e-9
+        for p in self.pushes:
+            if p.t_s - eps <= t < p.t_s + p.duration_s - eps:
+                out[p.body] = out.get(p.body, 0.0) + p.force_n
+        return out
+
+    def step(self, tau: Sequence[float]) -> tuple[StepReport, Measurement]:
+        d = self.data
+        cmd = np.array(tau, dtype=float)
+        if cmd.shape != (3,) or not np.isfinite(cmd).all():
+            raise ValueError(f"tau must be 3 finite numbers, got {tau!r}")
+        if self.delay_steps:
+            self.fifo.append(cmd)
+            cmd = self.fifo.popleft()
+        applied = np.minimum(np.maximum(cmd, -self.tau_max), self.tau_max)
+        d.ctrl[:] = applied
+        f_push = 0.0
+        if self.pushes:
+            d.xfrc_applied[:] = 0.0
+            for body, fx in self.push_force_at(self.t).items():
+                d.xfrc_applied[self.body_ids[body], 0] = fx
+                f_push += fx
+        v0x, v0z = self.measurement.com_vel if self.measurement is not None else (0.0, 0.0)
+        mujoco.mj_step(self.model, d)
+        self._k += 1
+        if f_push:
+            d.xfrc_applied[:] = 0.0
+        mujoco.mj_forward(self.model, d)      # RK4 leaves derived fields of its last stage
+        meas = self._measure()
+        m, dt, cfg = self.mass, self.dt, self.cfg
+        fx = m * (meas.com_vel[0] - v0x) / dt - f_push
+        fz = m * ((meas.com_vel[1] - v0z) / dt + self.g)
+        ta = abs(float(applied[0]))
+        lifted = fz < -cfg.foot_tol_n
+        tipped = lifted or ta > cfg.d_max * fz + cfg.foot_tol_nm
+        slipped = abs(fx) > cfg.mu * fz + cfg.foot_tol_n
+        self.measurement = meas
+        return StepReport(tau_applied=applied, push_force=f_push,
+                          f_ground=np.array([fx, fz]), tipped=bool(tipped),
+                          slipped=bool(slipped), lifted=bool(lifted)), meas
+
+
+@dataclass
+class Recorder:
+    """Accumulates the per-tick rows of run.npz (see the module docstring)."""
+    rows: dict[str, list] = field(default_factory=dict)
+
+    def _add(self, name: str, value: Any) -> None:
+        self.rows.setdefault(name, []).append(np.array(value, copy=True))
+
+    def append(self, meas: Measurement, out: Any, report: StepReport,
+               h_ref: float, torso_ref: float) -> None:
+        """One tick: state at t (meas), controller output (a StepOutput), the step report."""
+        self._add("t", meas.t)
+        self._add("q", meas.q_true)
+        self._add("qd", meas.qd_true)
+        self._add("q_meas", meas.q)
+        self._add("qd_meas", meas.qd)
+        self._add("com", meas.com)
+        self._add("com_vel", meas.com_vel)
+        self._add("torso", meas.torso)
+        self._add("lc_plant", meas.lc)
+        self._add("L_plant", meas.L)
+        self._add("limit_hit", meas.limit_hit)
+        self._add("branch_flip", meas.branch_flip)
+        self._add("tau", np.asarray(out.tau, dtype=float))
+        self._add("tau_applied", report.tau_applied)
+        self._add("f_ground", report.f_ground)
+        self._add("tipped", report.tipped)
+        self._add("slipped", report.slipped)
+        self._add("lifted", report.lifted)
+        self._add("push_force", report.push_force)
+        self._add("h_ref", h_ref)
+        self._add("torso_ref", torso_ref)
+        for name in ("mode", "faults", "mpc_code", "mpc_iters"):
+            self._add(name, int(getattr(out, name, 0)))
+        self._add("mpc_grad_norm", float(getattr(out, "mpc_grad_norm", 0.0)))
+        self._add("mpc_solved", bool(getattr(out, "mpc_solved", False)))
+        self._add("solve_us", float(getattr(out, "solve_us", 0.0)))
+        self._add("alip", np.asarray(getattr(out, "alip", np.zeros(2)), dtype=float))
+        self._add("plan", np.asarray(getattr(out, "plan", np.zeros(2)), dtype=float))
+        self._add("com_ctrl", np.asarray(getattr(out, "com", np.zeros(2)), dtype=float))
+        self._add("lc", float(getattr(out, "lc", 0.0)))
+
+    def arrays(self, plant: Plant | None = None) -> dict[str, np.ndarray]:
+        a = {k: np.stack(v) for k, v in self.rows.items()}
+        if plant is not None:
+            c = plant.cfg
+            a.update(dt=np.array(plant.dt), mass=np.array(plant.mass), g=np.array(plant.g),
+                     mu=np.array(c.mu), d_max=np.array(c.d_max), tau_max=plant.tau_max.copy(),
+                     q_lo=plant.q_lo.copy(), q_hi=plant.q_hi.copy(),
+                     mass_scale=_vec3(c.mass_scale, "mass_scale"),
+                     length_scale=_vec3(c.length_scale, "length_scale"),
+                     actuation_delay_ms=np.array(float(c.actuation_delay_ms)),
+                     encoder=np.array(c.encoder), seed=np.array(int(c.seed)))
+        return a
+
+    def save(self, path: str | Path, plant: Plant | None = None) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, **self.arrays(plant))
+        return path
