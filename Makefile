@@ -34,10 +34,10 @@ $(SETUP_STAMP): tools/setup.sh pyproject.toml
 	@mkdir -p $(BUILD) && touch $@
 
 # ---- host core: shared libraries for the Python binding, one per precision ----
-$(BUILD)/host/%/libbc.so: $(CORE_SRCS) $(CORE_HDRS)
+$(BUILD)/host/%/libbc.so: $(CORE_SRCS) $(CORE_HDRS) firmware/hal/host/bc_shim.c
 	@mkdir -p $(dir $@)
 	$(CC) $(CSTD) $(OPT) -fPIC -shared $(PREC_$*) $(BC_DEFS) $(CORE_INC) -fstack-usage \
-	  $(CORE_SRCS) -o $@ -lm
+	  $(CORE_SRCS) firmware/hal/host/bc_shim.c -o $@ -lm
 
 # Per-object build of the core (for the nm / no-recursion checks and stack usage).
 $(BUILD)/obj/%/.done: $(CORE_SRCS) $(CORE_HDRS)

@@ -5,6 +5,8 @@
 - load: `Plant(PlantConfig(...))`; `mass_scale` / `length_scale` (one factor per link:
   shank, thigh, torso) edit the MJCF before it is compiled, so masses, link lengths, COM
   positions, sites and child-body positions scale together (rotational inertia stays 1e-6).
+  The "nominal" keyframe is the nominal plant's stance; `stance_q(model)` solves a scaled
+  plant's own (x_c = 0, z_c = h, torso angle given).
 - `reset(q, qd)` sets the state (time 0) and returns the first `Measurement`.
 - `step(tau)` applies a torque command for one timestep (1 ms) and returns a `StepReport`
   (the ground force over that step, foot checks) plus the next `Measurement`.
@@ -54,7 +56,9 @@ the controller columns are its output for that tick; the force columns cover the
     h_ref        (N,)   m       COM height reference given to the controller
     torso_ref    (N,)   rad     torso reference given to the controller
     mode, faults, mpc_code, mpc_iters (N,) int   StepOutput fields
-    mpc_grad_norm, solve_us (N,) float;  mpc_solved (N,) bool
+    mpc_grad_norm (N,)  float   last MPC gradient norm
+    solve_us     (N,)   us      controller step wall time (host)
+    mpc_solved   (N,)   bool    an MPC solve ran in this tick
     alip         (N,2)  controller's measured [x_c, L]
     plan         (N,2)  controller's planned [L_c, u_a]
     com_ctrl     (N,2)  controller's measured [x_c, z_c]   (StepOutput.com)
@@ -340,7 +344,9 @@ class Plant:
             for body, fx in self.push_force_at(self.t).items():
                 d.xfrc_applied[self.body_ids[body], 0] = fx
                 f_push += fx
-        v0x, v0z = self.measurement.com_vel if self.measurement is not None else (0.0, 0.0)
+        if self.measurement is None:
+            raise RuntimeError("Plant.step before Plant.reset")
+        v0x, v0z = self.measurement.com_vel
         mujoco.mj_step(self.model, d)
         self._k += 1
         if f_push:
@@ -360,50 +366,40 @@ class Plant:
                           slipped=bool(slipped), lifted=bool(lifted)), meas
 
 
+_ROW_FIELDS = ("t", "q", "qd", "q_meas", "qd_meas", "com", "com_vel", "torso", "lc_plant",
+               "L_plant", "limit_hit", "branch_flip", "tau", "tau_applied", "f_ground",
+               "tipped", "slipped", "lifted", "push_force", "h_ref", "torso_ref", "mode",
+               "faults", "mpc_code", "mpc_iters", "mpc_grad_norm", "mpc_solved", "solve_us",
+               "alip", "plan", "com_ctrl", "lc")
+_INT_FIELDS = ("mode", "faults", "mpc_code", "mpc_iters")
+
+
 @dataclass
 class Recorder:
     """Accumulates the per-tick rows of run.npz (see the module docstring)."""
-    rows: dict[str, list] = field(default_factory=dict)
-
-    def _add(self, name: str, value: Any) -> None:
-        self.rows.setdefault(name, []).append(np.array(value, copy=True))
+    rows: list[tuple] = field(default_factory=list)
 
     def append(self, meas: Measurement, out: Any, report: StepReport,
                h_ref: float, torso_ref: float) -> None:
         """One tick: state at t (meas), controller output (a StepOutput), the step report."""
-        self._add("t", meas.t)
-        self._add("q", meas.q_true)
-        self._add("qd", meas.qd_true)
-        self._add("q_meas", meas.q)
-        self._add("qd_meas", meas.qd)
-        self._add("com", meas.com)
-        self._add("com_vel", meas.com_vel)
-        self._add("torso", meas.torso)
-        self._add("lc_plant", meas.lc)
-        self._add("L_plant", meas.L)
-        self._add("limit_hit", meas.limit_hit)
-        self._add("branch_flip", meas.branch_flip)
-        self._add("tau", np.asarray(out.tau, dtype=float))
-        self._add("tau_applied", report.tau_applied)
-        self._add("f_ground", report.f_ground)
-        self._add("tipped", report.tipped)
-        self._add("slipped", report.slipped)
-        self._add("lifted", report.lifted)
-        self._add("push_force", report.push_force)
-        self._add("h_ref", h_ref)
-        self._add("torso_ref", torso_ref)
-        for name in ("mode", "faults", "mpc_code", "mpc_iters"):
-            self._add(name, int(getattr(out, name, 0)))
-        self._add("mpc_grad_norm", float(getattr(out, "mpc_grad_norm", 0.0)))
-        self._add("mpc_solved", bool(getattr(out, "mpc_solved", False)))
-        self._add("solve_us", float(getattr(out, "solve_us", 0.0)))
-        self._add("alip", np.asarray(getattr(out, "alip", np.zeros(2)), dtype=float))
-        self._add("plan", np.asarray(getattr(out, "plan", np.zeros(2)), dtype=float))
-        self._add("com_ctrl", np.asarray(getattr(out, "com", np.zeros(2)), dtype=float))
-        self._add("lc", float(getattr(out, "lc", 0.0)))
+        g = getattr
+        self.rows.append((
+            meas.t, meas.q_true, meas.qd_true, meas.q, meas.qd, meas.com, meas.com_vel,
+            meas.torso, meas.lc, meas.L, meas.limit_hit, meas.branch_flip,
+            np.array(out.tau, dtype=float), report.tau_applied, report.f_ground,
+            report.tipped, report.slipped, report.lifted, report.push_force, float(h_ref),
+            float(torso_ref), int(g(out, "mode", 0)), int(g(out, "faults", 0)),
+            int(g(out, "mpc_code", 0)), int(g(out, "mpc_iters", 0)),
+            float(g(out, "mpc_grad_norm", 0.0)), bool(g(out, "mpc_solved", False)),
+            float(g(out, "solve_us", 0.0)), np.array(g(out, "alip", (0.0, 0.0)), dtype=float),
+            np.array(g(out, "plan", (0.0, 0.0)), dtype=float),
+            np.array(g(out, "com", (0.0, 0.0)), dtype=float), float(g(out, "lc", 0.0))))
 
     def arrays(self, plant: Plant | None = None) -> dict[str, np.ndarray]:
-        a = {k: np.stack(v) for k, v in self.rows.items()}
+        cols = list(zip(*self.rows)) if self.rows else [()] * len(_ROW_FIELDS)
+        a = {}
+        for name, col in zip(_ROW_FIELDS, cols):
+            a[name] = np.array(col, dtype=np.int64 if name in _INT_FIELDS else None)
         if plant is not None:
             c = plant.cfg
             a.update(dt=np.array(plant.dt), mass=np.array(plant.mass), g=np.array(plant.g),

@@ -70,19 +70,25 @@ void bc_board_start(void) {
 }
 
 /* Common entry of every fault and unexpected exception: pick the stacked frame (MSP or
- * PSP from EXC_RETURN bit 2), then reset MSP so that a stack overflow cannot stop the
- * report. */
+ * PSP from EXC_RETURN bit 2). The report runs below the frame on the current stack,
+ * unless that is within 256 bytes of the stack bottom (likely an overflow): then MSP is
+ * reset to the top, far from the frame, so the report still has room. */
 __attribute__((naked)) void bc_fault_entry(void) {
     __asm__ volatile(
-        "tst   lr, #4             \n"
-        "ite   eq                 \n"
-        "mrseq r0, msp            \n"
-        "mrsne r0, psp            \n"
-        "mov   r1, lr             \n"
-        "ldr   r2, =__stack_top   \n"
-        "msr   msp, r2            \n"
-        "b     bc_board_fault     \n"
-        ".ltorg                   \n");
+        "tst   lr, #4                     \n"
+        "ite   eq                         \n"
+        "mrseq r0, msp                    \n"
+        "mrsne r0, psp                    \n"
+        "mov   r1, lr                     \n"
+        "mrs   r2, msp                    \n"
+        "ldr   r3, =__stack_bottom + 256  \n"
+        "cmp   r2, r3                     \n"
+        "bhs   1f                         \n"
+        "ldr   r2, =__stack_top           \n"
+        "msr   msp, r2                    \n"
+        "1:                               \n"
+        "b     bc_board_fault             \n"
+        ".ltorg                           \n");
 }
 
 #define BC_SCB_CFSR  (*(volatile const uint32_t *)0xE000ED28u)

@@ -9,6 +9,7 @@ void bc_mpc_cfg_default(bc_mpc_cfg_t *c) {
     c->w_v2 = BC_R(1.0);
     c->w_cp = BC_R(100.0);
     c->d_max = BC_R(0.1);
+    c->lc_max = BC_R(-1.0);
     c->cp_form = BC_CP_DCM;
     c->disc = BC_DISC_ZOH;
     c->solver = BC_SOLVER_NEWTON;
@@ -43,7 +44,7 @@ int bc_mpc_setup(const bc_mpc_cfg_t *cfg, real_t mass, real_t g, real_t z,
     else { p->c[0] = mzw; p->c[1] = BC_R(1.0); }
     /* u_a: the largest ankle torque the foot holds at rest. L_c: the centroidal momentum
      * that on its own shifts the capture point across the half foot (= zeta). */
-    p->vmax[0] = p->zeta;
+    p->vmax[0] = cfg->lc_max > BC_R(0.0) ? cfg->lc_max : p->zeta;
     p->vmax[1] = mass * g * cfg->d_max;
     p->k_cp = BC_R(2.0) * p->alip.omega;  /* DCM closed loop y_dot = -w y */
     p->horizon = cfg->horizon;

@@ -33,6 +33,7 @@ typedef struct {
     real_t w_v2;           /* input log-barrier weight */
     real_t w_cp;           /* capture log-barrier weight */
     real_t d_max;          /* half foot length (m) */
+    real_t lc_max;         /* L_c bound (kg m^2/s); <= 0 derives it (bc_mpc_setup) */
     bc_cp_form_t cp_form;  /* capture barrier: DCM (default) or seed form */
     bc_disc_t disc;        /* ZOH (default) or modified Euler */
     bc_solver_t solver;    /* Newton (default) or gradient descent */

@@ -1,9 +1,10 @@
-/* CAN frame packing (SPEC §7): the MIT "mini cheetah" motor protocol for the three joint
+/* CAN frame packing (SPEC section 7): the MIT "mini cheetah" motor protocol for the three joint
  * motors, plus the reference/mode and status frames of the controller.
  *
  * can/tpm.dbc is the source of truth for these layouts; cantools packs the same frames on
  * the Python side, and tests/vectors/can_vectors.json (made from the DBC) proves that both
- * give the same bytes. LCM messages use the lcm-gen C code (lcm/tpm/, one .lcm per type), not this module.
+ * give the same bytes. LCM messages use the lcm-gen C code (lcm/tpm/, one .lcm per type),
+ * not this module.
  *
  * Bus: classic CAN, 11-bit IDs, 1 Mbit/s. All fields big-endian (Motorola), packed with
  * explicit shifts (never struct casts), so the code is endian- and padding-independent.

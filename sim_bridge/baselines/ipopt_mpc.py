@@ -38,7 +38,7 @@ class IpoptStats:
     return_status: str
     iterations: int
     wall_s: float  # wall-clock time of the solver call (s), measured here
-    ipopt_wall_s: float  # IPOPT's own t_wall_total (s)
+    eval_wall_s: float  # of which in CasADi function evaluations (f, grad f, Hessian) (s)
     grad_norm: float  # ||grad f||_2 at V (analytic, mpc_problem.gradient)
 
 
@@ -121,7 +121,7 @@ class IpoptMPC:
             return_status=str(st.get("return_status", "")),
             iterations=int(st.get("iter_count", -1)),
             wall_s=wall,
-            ipopt_wall_s=float(st.get("t_wall_total", float("nan"))),
+            eval_wall_s=float(sum(v for k, v in st.items() if k.startswith("t_wall_nlp_"))),
             grad_norm=gn,
         )
         return V, f, stats

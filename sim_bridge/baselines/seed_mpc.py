@@ -172,7 +172,7 @@ def nno(
     V0: np.ndarray,
     settings: SeedSettings = SeedSettings(),
 ) -> SeedResult:
-    """Seed algorithm 2: Newton's optimisation with the full Hessian-step."""
+    """Seed algorithm 2: Newton's optimisation, full Hessian-step (or backtracked, see docs)."""
     t0 = time.perf_counter()
     f = _Counted(p, np.asarray(s0, dtype=float), np.asarray(v_prev, dtype=float))
     x = np.asarray(V0, dtype=float).reshape(-1).copy()

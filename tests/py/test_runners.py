@@ -75,8 +75,9 @@ def marker(r: Run, name: str) -> str:
 
 LCM_ROUND_TRIP = textwrap.dedent(
     """
-    import json, os, time, lcm
-    links = sorted(os.listdir("/sys/class/net"))
+    import json, socket, time, lcm
+    # Interfaces of this process's namespace (sysfs would still show the host's).
+    links = sorted(name for _, name in socket.if_nameindex())
     lc = lcm.LCM("@LCM_URL@")
     got = []
     lc.subscribe("RUNNER_TEST", lambda ch, data: got.append(data))
@@ -180,7 +181,7 @@ VM_PY = textwrap.dedent(
 
 VM_SCRIPT = textwrap.dedent(
     """
-    echo "LINKS $(ls /sys/class/net | tr '\\n' ' ')"
+    echo "LINKS $(ip -o link show | awk -F': ' '{print $2}' | tr '\\n' ' ')"
     echo "VCAN0 $(ip -details -oneline link show vcan0)"
     # cansend -> candump, started first and waited on until its socket is registered.
     out=$(mktemp)

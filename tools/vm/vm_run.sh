@@ -223,11 +223,11 @@ run=$(mktemp -d "$vmdir/runs/run.XXXXXX")
   printf 'exec'; printf ' %q' "$@"; printf '\n'
 } >"$run/cmd.sh"
 
-append="console=ttyS0 panic=-1 mitigations=off vmrun.repo=$repo vmrun.run=$run"
+append="console=ttyS0 panic=-1 mitigations=off ${VM_RUN_APPEND:-} vmrun.repo=$repo vmrun.run=$run"
 case $workdir/ in "$repo"/*) ;; *) append+=" vmrun.work=$workdir" ;; esac
 sm=none; [ "$(id -u)" = 0 ] && sm=passthrough
 qemu=(qemu-system-x86_64 -accel tcg,thread=multi -M pc -cpu max
-  -smp "${VM_RUN_SMP:-2}" -m "${VM_RUN_MEM:-2048}"
+  -smp "${VM_RUN_SMP:-1}" -m "${VM_RUN_MEM:-2048}"
   -nodefaults -no-user-config -display none -no-reboot
   -serial "file:$run/console.log"
   -kernel "$kernel" -initrd "$initrd" -append "$append"

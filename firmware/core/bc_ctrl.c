@@ -1,0 +1,316 @@
+#include "bc_ctrl.h"
+#include "bc_marks.h"
+
+#if defined(__GNUC__)
+#define BC_BARRIER() __asm__ __volatile__("" ::: "memory")  /* single-core ordering */
+#else
+#define BC_BARRIER() ((void)0)
+#endif
+
+#define BC_PI_2 BC_R(1.5707963267948966)
+
+const char *bc_reject_str(int r) {
+    switch (r) {
+    case BC_REJ_NONE: return "accepted";
+    case BC_REJ_NONFINITE: return "NaN or Inf in input";
+    case BC_REJ_RANGE: return "input out of range";
+    case BC_REJ_SEQ: return "duplicate or out-of-order sequence";
+    case BC_REJ_STALE: return "time stamp not advancing";
+    default: return "unknown";
+    }
+}
+
+const char *bc_mode_str(int m) {
+    switch (m) {
+    case BC_MODE_INIT: return "INIT";
+    case BC_MODE_STANDBY: return "STANDBY";
+    case BC_MODE_BALANCE: return "BALANCE";
+    case BC_MODE_FAULT: return "FAULT";
+    default: return "?";
+    }
+}
+
+void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
+    bc_model_default(&c->model);
+    bc_mpc_cfg_default(&c->mpc);
+    bc_idqp_cfg_default(&c->idqp);
+    c->tick_us = 1000u;
+    c->mpc_period_ticks = 1;
+    c->mpc_iters_tick = 3;
+    c->q_abs_max = BC_R(12.5);     /* the MIT position range */
+    c->qd_abs_max = BC_R(65.0);    /* the MIT velocity range */
+    c->h_ref_min = BC_R(0.7);
+    c->h_ref_max = BC_R(1.05);
+    c->th_ref_tol = BC_R(0.5);
+    c->watchdog_us = 20000u;
+    c->solver_fail_max = 20;
+    c->sat_ticks_max = 300;
+    c->fall_ticks_max = 50;
+    c->fall_cp_max = BC_R(0.3);
+    c->kd_damp = BC_R(20.0);
+}
+
+int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
+    int i, n;
+    if (!c || !cfg) return BC_ERR_ARG;
+    if (cfg->mpc_period_ticks < 1 || cfg->mpc_iters_tick < 1 || cfg->tick_us == 0u
+        || cfg->mpc.max_iter_cold < 1)
+        return BC_ERR_CONFIG;
+    c->cfg = cfg;
+    c->mode = BC_MODE_INIT;
+    c->faults = 0u;
+    for (i = 0; i < BC_REJ_N; i++) c->rejects[i] = 0u;
+    c->last_seq = 0u; c->last_t_us = 0u; c->last_new_t_us = 0u;
+    c->have_input = 0;
+    for (i = 0; i < BC_NQ; i++) { c->q[i] = BC_R(0.0); c->qd[i] = BC_R(0.0); c->tau[i] = BC_R(0.0); }
+    c->h_ref = BC_R(0.9);
+    c->th_ref = BC_PI_2;
+    c->s[0] = c->s[1] = BC_R(0.0);
+    c->tick_count = 0;
+    c->fail_streak = c->sat_streak = c->fall_streak = 0;
+    if (bc_mpc_setup(&cfg->mpc, bc_model_total_mass(&cfg->model), cfg->model.g, c->h_ref,
+                     &c->prob) != BC_OK)
+        return BC_ERR_CONFIG;
+    c->prob_h = c->h_ref;
+    c->ws.valid = 0;
+    /* Applied-input ring: one MPC window of solves, for the Delta-v cost. */
+    n = (int)((cfg->mpc.dt * BC_R(1e6)) / ((real_t)cfg->tick_us * (real_t)cfg->mpc_period_ticks)
+              + BC_R(0.5));
+    if (n < 1) n = 1;
+    if (n > BC_VHIST_MAX) return BC_ERR_CONFIG;
+    c->vhist_len = n;
+    c->vhist_pos = 0;
+    for (i = 0; i < BC_VHIST_MAX; i++) c->vhist[i][0] = c->vhist[i][1] = BC_R(0.0);
+    c->snap_seq = 0u;
+    c->snap.valid = 0;
+    for (i = 0; i < 2; i++) {
+        c->plans[i].v0[0] = c->plans[i].v0[1] = c->plans[i].v1[0] = c->plans[i].v1[1] = BC_R(0.0);
+        c->plans[i].code = BC_MPC_ZERO_COST; c->plans[i].iters = 0; c->plans[i].flags = 0u;
+        c->plans[i].grad_norm = BC_R(0.0); c->plans[i].seq = 0u;
+    }
+    c->plan_idx = 0;
+    c->id.flags = 0u; c->id.iters = 0;
+    c->mode = BC_MODE_STANDBY;
+    return BC_OK;
+}
+
+void bc_ctrl_reset(bc_ctrl_t *c) {
+    c->faults = 0u;
+    c->fail_streak = c->sat_streak = c->fall_streak = 0;
+    c->ws.valid = 0;
+    if (c->mode == BC_MODE_FAULT) c->mode = BC_MODE_STANDBY;
+}
+
+static void latch(bc_ctrl_t *c, unsigned fault) {
+    c->faults |= fault;
+    c->mode = BC_MODE_FAULT;
+}
+
+static int check_input(const bc_ctrl_t *c, const bc_input_t *in) {
+    const bc_ctrl_cfg_t *cfg = c->cfg;
+    int i;
+    for (i = 0; i < BC_NQ; i++)
+        if (!bc_isfinite(in->q[i]) || !bc_isfinite(in->qd[i])) return BC_REJ_NONFINITE;
+    if (!bc_isfinite(in->h_ref) || !bc_isfinite(in->th_ref)) return BC_REJ_NONFINITE;
+    for (i = 0; i < BC_NQ; i++)
+        if (bc_fabs(in->q[i]) > cfg->q_abs_max || bc_fabs(in->qd[i]) > cfg->qd_abs_max)
+            return BC_REJ_RANGE;
+    if (in->h_ref < cfg->h_ref_min || in->h_ref > cfg->h_ref_max
+        || bc_fabs(in->th_ref - BC_PI_2) > cfg->th_ref_tol)
+        return BC_REJ_RANGE;
+    if (c->have_input) {
+        /* Unsigned differences handle wrap-around; "ahead" means less than half range. */
+        uint32_t ds = in->seq - c->last_seq, dt = in->t_us - c->last_t_us;
+        if (ds == 0u || ds > 0x7FFFFFFFu) return BC_REJ_SEQ;
+        if (dt == 0u || dt > 0x7FFFFFFFu) return BC_REJ_STALE;
+    }
+    return BC_REJ_NONE;
+}
+
+static void damping(const bc_ctrl_t *c, real_t tau[BC_NQ]) {
+    int i;
+    for (i = 0; i < BC_NQ; i++) tau[i] = -c->cfg->kd_damp * c->qd[i];
+}
+
+/* Clamp to the limits and replace anything non-finite by zero: the output guarantee. */
+static void sanitize(const bc_ctrl_t *c, real_t tau[BC_NQ]) {
+    int i;
+    real_t lim = c->cfg->idqp.tau_max;
+    for (i = 0; i < BC_NQ; i++) tau[i] = bc_isfinite(tau[i]) ? bc_clamp(tau[i], -lim, lim) : BC_R(0.0);
+}
+
+/* Validation, mode transitions on input, estimator, snapshot publication. Returns 1
+ * when a new valid sample was taken. */
+static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
+    int rej = check_input(c, in), i;
+    uint32_t seq;
+    out->reject = rej;
+    if (rej != BC_REJ_NONE) {
+        c->rejects[rej]++;
+        latch(c, rej == BC_REJ_SEQ ? BC_FAULT_SEQ : rej == BC_REJ_STALE ? BC_FAULT_STALE
+                                                                         : BC_FAULT_INPUT);
+        return 0;
+    }
+    BC_MARK(est_begin);
+    c->have_input = 1;
+    c->last_seq = in->seq;
+    c->last_t_us = in->t_us;
+    c->last_new_t_us = in->t_us;
+    for (i = 0; i < BC_NQ; i++) { c->q[i] = in->q[i]; c->qd[i] = in->qd[i]; }
+    c->h_ref = in->h_ref;
+    c->th_ref = in->th_ref;
+    bc_model_eval(&c->cfg->model, c->q, c->qd, &c->kin);
+    bc_alip_from_kin(&c->kin, c->s);
+    /* seqlock write: odd while the snapshot is inconsistent */
+    seq = c->snap_seq;
+    c->snap_seq = seq + 1u;
+    BC_BARRIER();
+    c->snap.s[0] = c->s[0]; c->snap.s[1] = c->s[1];
+    c->snap.h_ref = c->h_ref;
+    c->snap.t_us = in->t_us;
+    c->snap.valid = 1;
+    BC_BARRIER();
+    c->snap_seq = seq + 2u;
+    BC_MARK(est_end);
+    if (c->mode == BC_MODE_STANDBY && in->enable) c->mode = BC_MODE_BALANCE;
+    else if (c->mode == BC_MODE_BALANCE && !in->enable) c->mode = BC_MODE_STANDBY;
+    return 1;
+}
+
+void bc_ctrl_mpc_step(bc_ctrl_t *c) {
+    const bc_ctrl_cfg_t *cfg = c->cfg;
+    bc_snapshot_t snap;
+    bc_plan_t *pl;
+    int tries, ok = 0, warm, next;
+    for (tries = 0; tries < 4 && !ok; tries++) {
+        uint32_t s1 = c->snap_seq;
+        BC_BARRIER();
+        snap = c->snap;
+        BC_BARRIER();
+        ok = (s1 & 1u) == 0u && s1 == c->snap_seq;
+    }
+    if (!ok || !snap.valid) return;
+    BC_MARK(mpc_begin);
+    if (snap.h_ref != c->prob_h) {
+        /* New height: rebuild the prediction (cheap: closed form). */
+        if (bc_mpc_setup(&cfg->mpc, bc_model_total_mass(&cfg->model), cfg->model.g, snap.h_ref,
+                         &c->prob) == BC_OK)
+            c->prob_h = snap.h_ref;
+    }
+    warm = c->ws.valid;
+    if (warm)
+        bc_mpc_shift(&c->prob, &c->ws, (real_t)cfg->mpc_period_ticks * (real_t)cfg->tick_us
+                                         / (cfg->mpc.dt * BC_R(1e6)));
+    {
+        /* v_prev: the input applied one window ago (oldest entry of the ring). */
+        const real_t *vp = c->vhist[c->vhist_pos];
+        bc_mpc_solve(&cfg->mpc, &c->prob, &c->ws, snap.s, vp, warm,
+                     cfg->mpc_iters_tick, &c->res);  /* real-time iteration: bounded every tick */
+    }
+    /* Publish into the inactive buffer, then flip the index. */
+    next = 1 - c->plan_idx;
+    pl = &c->plans[next];
+    pl->v0[0] = c->res.v0[0]; pl->v0[1] = c->res.v0[1];
+    pl->v1[0] = c->res.v1[0]; pl->v1[1] = c->res.v1[1];
+    pl->code = c->res.code; pl->iters = c->res.iters; pl->flags = c->res.flags;
+    pl->grad_norm = c->res.grad_norm;
+    pl->seq = c->plans[c->plan_idx].seq + 1u;
+    BC_BARRIER();
+    c->plan_idx = next;
+    c->vhist[c->vhist_pos][0] = c->res.v0[0];
+    c->vhist[c->vhist_pos][1] = c->res.v0[1];
+    c->vhist_pos = (c->vhist_pos + 1) % c->vhist_len;
+    BC_MARK(mpc_end);
+}
+
+/* ID-QP with the published plan, safety checks, output. */
+static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output_t *out) {
+    const bc_ctrl_cfg_t *cfg = c->cfg;
+    const bc_plan_t *pl = &c->plans[c->plan_idx];
+    real_t tau[BC_NQ];
+    int i;
+    out->mpc_solved = pl->seq != plan_seq_before;
+    out->mpc_code = pl->code;
+    out->mpc_iters = pl->iters;
+    out->mpc_flags = pl->flags;
+    out->mpc_grad_norm = pl->grad_norm;
+    out->plan[0] = pl->v0[0];
+    out->plan[1] = pl->v0[1];
+    if (c->mode == BC_MODE_BALANCE && fresh) {
+        bc_idqp_ref_t ref;
+        real_t cp;
+        ref.h_ref = c->h_ref;
+        ref.th_ref = c->th_ref;
+        ref.lc_ref = pl->v0[0];
+        ref.lc_rate = (pl->v1[0] - pl->v0[0]) / cfg->mpc.dt;
+        ref.ua_ref = pl->v0[1];
+        for (i = 0; i < BC_NQ; i++) ref.u_prev[i] = c->tau[i];
+        BC_MARK(idqp_begin);
+        bc_idqp_solve(&cfg->idqp, &cfg->model, &c->kin, c->q, c->qd, &ref, &c->qp, &c->id);
+        BC_MARK(idqp_end);
+        for (i = 0; i < BC_NQ; i++) tau[i] = c->id.tau[i];
+        /* Safety: solver streaks, joint limits, saturation, falling. */
+        if (out->mpc_solved) {
+            if (pl->code == BC_MPC_DIVERGED || (c->id.flags & BC_IDQP_F_FAILED)) c->fail_streak++;
+            else c->fail_streak = 0;
+        }
+        if (c->fail_streak >= cfg->solver_fail_max) latch(c, BC_FAULT_SOLVER);
+        for (i = 0; i < BC_NQ; i++)
+            if (c->q[i] <= cfg->idqp.q_min[i] || c->q[i] >= cfg->idqp.q_max[i]) latch(c, BC_FAULT_JOINT);
+        {
+            int sat = 0;
+            for (i = 0; i < BC_NQ; i++) sat |= bc_fabs(tau[i]) >= BC_R(0.999) * cfg->idqp.tau_max;
+            c->sat_streak = sat ? c->sat_streak + 1 : 0;
+            if (c->sat_streak >= cfg->sat_ticks_max) latch(c, BC_FAULT_SATURATED);
+        }
+        cp = c->s[0] + c->s[1] / (c->prob.alip.m * c->prob.alip.z * c->prob.alip.omega);
+        c->fall_streak = bc_fabs(cp) > cfg->fall_cp_max ? c->fall_streak + 1 : 0;
+        if (c->fall_streak >= cfg->fall_ticks_max) latch(c, BC_FAULT_FALLING);
+        if (c->mode == BC_MODE_FAULT) damping(c, tau);
+    } else if (c->mode == BC_MODE_BALANCE) {
+        for (i = 0; i < BC_NQ; i++) tau[i] = c->tau[i];  /* hold until the watchdog */
+    } else {
+        damping(c, tau);
+    }
+    sanitize(c, tau);
+    for (i = 0; i < BC_NQ; i++) { c->tau[i] = tau[i]; out->tau[i] = tau[i]; }
+    out->mode = (int)c->mode;
+    out->faults = c->faults;
+    out->idqp_flags = c->id.flags;
+    out->idqp_iters = c->id.iters;
+    out->alip[0] = c->s[0]; out->alip[1] = c->s[1];
+    out->com[0] = c->kin.com[0]; out->com[1] = c->kin.com[1];
+    out->lc = c->kin.lc;
+    out->grf[0] = c->id.f[0]; out->grf[1] = c->id.f[1];
+    c->tick_count++;
+}
+
+void bc_ctrl_fast_step(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
+    uint32_t before = c->plans[c->plan_idx].seq;
+    int fresh;
+    BC_MARK(tick_begin);
+    fresh = estimate(c, in, out);
+    control(c, fresh, before, out);
+    BC_MARK(tick_end);
+}
+
+void bc_ctrl_step(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
+    uint32_t before = c->plans[c->plan_idx].seq;
+    int fresh;
+    BC_MARK(tick_begin);
+    fresh = estimate(c, in, out);
+    if (fresh && c->mode == BC_MODE_BALANCE
+        && (c->tick_count % c->cfg->mpc_period_ticks == 0 || !c->ws.valid))
+        bc_ctrl_mpc_step(c);
+    control(c, fresh, before, out);
+    BC_MARK(tick_end);
+}
+
+void bc_ctrl_no_input(bc_ctrl_t *c, uint32_t now_us, bc_output_t *out) {
+    uint32_t before = c->plans[c->plan_idx].seq;
+    out->reject = BC_REJ_NONE;
+    if (c->have_input && now_us - c->last_new_t_us > c->cfg->watchdog_us
+        && c->mode == BC_MODE_BALANCE)
+        latch(c, BC_FAULT_WATCHDOG);
+    control(c, 0, before, out);
+}

@@ -1,0 +1,146 @@
+/* The controller runtime (SPEC section 6): one init, one 1 kHz step, in MCU-loop style.
+ *
+ *   joint state q -> ALIP state s -> MPC -> v = [L_c, u_a] -> ID-QP -> torques u
+ *
+ * Two ways to run it:
+ *  - bc_ctrl_step(): everything in one call (estimator, MPC when due, ID-QP, safety).
+ *  - split, for an RTOS or bare metal: bc_ctrl_fast_step() in the 1 kHz ISR (estimator,
+ *    ID-QP with the latest plan, safety; bounded, never blocks) and bc_ctrl_mpc_step() in
+ *    a background task. Hand-off, lock-free, single core:
+ *      * ISR -> MPC: the ALIP state snapshot under a sequence counter (seqlock). The ISR
+ *        writes (odd while writing); the MPC task re-reads until it sees the same even
+ *        value before and after its copy (bounded retries, since an ISR write takes
+ *        well under a tick).
+ *      * MPC -> ISR: a double buffer of plans. The MPC writes the inactive buffer, then
+ *        publishes it by storing its index (one aligned word); the ISR only ever reads
+ *        the published buffer, and cannot be preempted by the MPC task while it does.
+ * Modes: INIT -> STANDBY (damping) -> BALANCE -> FAULT. FAULT is latched (damping
+ * torque) until bc_ctrl_reset(). Whatever the input, every output torque is finite and
+ * within +-tau_max. */
+#ifndef BC_CTRL_H
+#define BC_CTRL_H
+#include "bc_types.h"
+#include "bc_model.h"
+#include "bc_alip.h"
+#include "bc_mpc.h"
+#include "bc_qp.h"
+#include "bc_idqp.h"
+
+typedef enum { BC_MODE_INIT = 0, BC_MODE_STANDBY = 1, BC_MODE_BALANCE = 2, BC_MODE_FAULT = 3 } bc_mode_t;
+
+/* Latched fault bits. */
+#define BC_FAULT_INPUT     0x01u  /* NaN/Inf or out-of-range input */
+#define BC_FAULT_SEQ       0x02u  /* duplicate or out-of-order sequence number */
+#define BC_FAULT_STALE     0x04u  /* time stamp not advancing */
+#define BC_FAULT_WATCHDOG  0x08u  /* no new input for longer than the watchdog */
+#define BC_FAULT_SOLVER    0x10u  /* a streak of MPC divergences or ID-QP failures */
+#define BC_FAULT_JOINT     0x20u  /* a joint at its limit */
+#define BC_FAULT_SATURATED 0x40u  /* torque saturated for too long */
+#define BC_FAULT_FALLING   0x80u  /* capture point outside the foot for too long */
+
+/* Why this tick's input was rejected (0 = accepted). */
+typedef enum {
+    BC_REJ_NONE = 0, BC_REJ_NONFINITE, BC_REJ_RANGE, BC_REJ_SEQ, BC_REJ_STALE, BC_REJ_N
+} bc_reject_t;
+const char *bc_reject_str(int r);
+const char *bc_mode_str(int m);
+
+typedef struct {
+    bc_model_t model;
+    bc_mpc_cfg_t mpc;
+    bc_idqp_cfg_t idqp;
+    uint32_t tick_us;        /* control period (us), 1000 */
+    int mpc_period_ticks;    /* re-solve the MPC every N ticks (>= 1) */
+    int mpc_iters_tick;      /* Newton/NGD steps per warm-started solve */
+    real_t q_abs_max;        /* |q| above this is out of range (rad) */
+    real_t qd_abs_max;       /* |qd| above this is out of range (rad/s) */
+    real_t h_ref_min, h_ref_max; /* accepted COM height references (m) */
+    real_t th_ref_tol;       /* accepted |torso_ref - pi/2| (rad) */
+    uint32_t watchdog_us;    /* longest time without a new input (us) */
+    int solver_fail_max;     /* consecutive failed solves before FAULT */
+    int sat_ticks_max;       /* consecutive saturated ticks before FAULT */
+    int fall_ticks_max;      /* consecutive ticks with the capture point out */
+    real_t fall_cp_max;      /* |capture point| limit (m) */
+    real_t kd_damp;          /* damping in STANDBY/FAULT (N m s/rad) */
+} bc_ctrl_cfg_t;
+
+void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c);
+
+typedef struct {
+    uint32_t seq;            /* +1 per new sample */
+    uint32_t t_us;           /* sample time (us), wraps */
+    real_t q[BC_NQ];         /* (3) joint angles (rad) */
+    real_t qd[BC_NQ];        /* (3) joint velocities (rad/s) */
+    real_t h_ref;            /* COM height reference (m) */
+    real_t th_ref;           /* torso angle reference (rad), pi/2 upright */
+    int enable;              /* nonzero requests BALANCE */
+} bc_input_t;
+
+typedef struct {
+    real_t tau[BC_NQ];       /* (3) joint torques (N m), finite, |tau| <= tau_max */
+    int mode;                /* bc_mode_t */
+    unsigned faults;         /* latched BC_FAULT_* bits */
+    int reject;              /* bc_reject_t of this tick's input */
+    int mpc_solved;          /* an MPC solve ran in this tick */
+    int mpc_code;            /* seed break code of the latest solve */
+    int mpc_iters;
+    unsigned mpc_flags;      /* BC_MPC_F_* */
+    real_t mpc_grad_norm;
+    unsigned idqp_flags;     /* BC_IDQP_F_* */
+    int idqp_iters;
+    real_t alip[BC_NS];      /* measured [x_c (m), L (kg m^2/s)] */
+    real_t plan[BC_NV];      /* plan in use [L_c, u_a] */
+    real_t com[2];           /* measured COM (x, z) (m) */
+    real_t lc;               /* measured L_c (kg m^2/s) */
+    real_t grf[2];           /* ground force predicted by the ID-QP (N) */
+} bc_output_t;
+
+typedef struct { real_t s[BC_NS]; real_t h_ref; uint32_t t_us; int valid; } bc_snapshot_t;
+typedef struct { real_t v0[BC_NV]; real_t v1[BC_NV]; int code, iters; unsigned flags;
+                 real_t grad_norm; uint32_t seq; } bc_plan_t;
+
+#define BC_VHIST_MAX 64      /* ring of applied inputs, one MPC window long */
+
+typedef struct {
+    const bc_ctrl_cfg_t *cfg;
+    bc_mode_t mode;
+    unsigned faults;
+    uint32_t rejects[BC_REJ_N];      /* counts by reason */
+    uint32_t last_seq, last_t_us, last_new_t_us;
+    int have_input;
+    real_t q[BC_NQ], qd[BC_NQ];      /* last valid sample */
+    real_t h_ref, th_ref;
+    bc_kin_t kin;
+    real_t s[BC_NS];
+    real_t tau[BC_NQ];               /* last output */
+    int tick_count;
+    int fail_streak, sat_streak, fall_streak;
+    /* MPC */
+    bc_mpc_prob_t prob;
+    real_t prob_h;                   /* height the problem was built for */
+    bc_mpc_ws_t ws;
+    bc_mpc_result_t res;
+    real_t vhist[BC_VHIST_MAX][BC_NV];
+    int vhist_len, vhist_pos;
+    /* hand-off */
+    volatile uint32_t snap_seq;
+    bc_snapshot_t snap;
+    bc_plan_t plans[2];
+    volatile int plan_idx;
+    /* ID-QP */
+    bc_qp_t qp;
+    bc_idqp_out_t id;
+} bc_ctrl_t;
+
+/* cfg must outlive ctrl (it may live in flash). Returns BC_OK or BC_ERR_CONFIG. */
+int bc_ctrl_init(bc_ctrl_t *ctrl, const bc_ctrl_cfg_t *cfg);
+/* Whole tick: estimator, MPC when due, ID-QP, safety. */
+void bc_ctrl_step(bc_ctrl_t *ctrl, const bc_input_t *in, bc_output_t *out);
+/* Split form: ISR part and background part (see the hand-off above). */
+void bc_ctrl_fast_step(bc_ctrl_t *ctrl, const bc_input_t *in, bc_output_t *out);
+void bc_ctrl_mpc_step(bc_ctrl_t *ctrl);
+/* A tick without a new sample (transport lost it): hold, count, watchdog. */
+void bc_ctrl_no_input(bc_ctrl_t *ctrl, uint32_t now_us, bc_output_t *out);
+/* Clear latched faults (explicit operator action): FAULT -> STANDBY. */
+void bc_ctrl_reset(bc_ctrl_t *ctrl);
+#endif

@@ -1,0 +1,223 @@
+/* Flat C entry points for the Python binding (sim_bridge/core.py, ctypes). Host only:
+ * converts doubles to the build's real_t and back, so one binding serves both builds.
+ * Memory for the controller comes from the caller (bc_shim_sizeof). */
+#include <string.h>
+#include "bc_ctrl.h"
+
+typedef struct { bc_ctrl_cfg_t cfg; bc_ctrl_t ctrl; } bc_shim_t;
+
+int bc_shim_sizeof(void) { return (int)sizeof(bc_shim_t); }
+int bc_shim_real_is_float(void) { return BC_REAL_IS_FLOAT; }
+int bc_shim_p_max(void) { return BC_P_MAX; }
+
+/* Settings: solver (0 newton, 1 ngd), horizon, mpc_period_ticks, mpc_iters_tick,
+ * cp_form (0 dcm, 1 seed), disc (0 zoh, 1 euler). Returns a bc_err_t. */
+int bc_shim_init(void *mem, int solver, int horizon, int period, int iters, int cp_form,
+                 int disc) {
+    bc_shim_t *s = (bc_shim_t *)mem;
+    memset(s, 0, sizeof *s);
+    bc_ctrl_cfg_default(&s->cfg);
+    s->cfg.mpc.solver = solver ? BC_SOLVER_NGD : BC_SOLVER_NEWTON;
+    s->cfg.mpc.horizon = horizon;
+    s->cfg.mpc_period_ticks = period;
+    if (iters > 0) s->cfg.mpc_iters_tick = iters;
+    s->cfg.mpc.cp_form = cp_form ? BC_CP_SEED : BC_CP_DCM;
+    s->cfg.mpc.disc = disc ? BC_DISC_EULER : BC_DISC_ZOH;
+    return bc_ctrl_init(&s->ctrl, &s->cfg);
+}
+
+/* Tuning hook for experiments: set a named gain, then re-init. Returns 0 if known. */
+int bc_shim_set(void *mem, const char *name, double value) {
+    bc_shim_t *s = (bc_shim_t *)mem;
+    real_t v = (real_t)value;
+    if (!strcmp(name, "lc_max")) s->cfg.mpc.lc_max = v;
+    else if (!strcmp(name, "w_l")) s->cfg.idqp.w_l = v;
+    else if (!strcmp(name, "w_ua")) s->cfg.idqp.w_ua = v;
+    else if (!strcmp(name, "w_t")) s->cfg.idqp.w_t = v;
+    else if (!strcmp(name, "w_h")) s->cfg.idqp.w_h = v;
+    else if (!strcmp(name, "k_l")) s->cfg.idqp.k_l = v;
+    else if (!strcmp(name, "kp_t")) s->cfg.idqp.kp_t = v;
+    else if (!strcmp(name, "kd_t")) s->cfg.idqp.kd_t = v;
+    else if (!strcmp(name, "kp_h")) s->cfg.idqp.kp_h = v;
+    else if (!strcmp(name, "kd_h")) s->cfg.idqp.kd_h = v;
+    else if (!strcmp(name, "w_du")) s->cfg.idqp.w_du = v;
+    else if (!strcmp(name, "w_s0")) s->cfg.mpc.w_s[0] = v;
+    else if (!strcmp(name, "w_s1")) s->cfg.mpc.w_s[1] = v;
+    else if (!strcmp(name, "w_d0")) s->cfg.mpc.w_d[0] = v;
+    else if (!strcmp(name, "w_cp")) s->cfg.mpc.w_cp = v;
+    else if (!strcmp(name, "iters")) s->cfg.mpc_iters_tick = (int)value;
+    else return -1;
+    return bc_ctrl_init(&s->ctrl, &s->cfg);
+}
+
+#define BC_SHIM_NOUT 24
+int bc_shim_nout(void) { return BC_SHIM_NOUT; }
+
+static void pack_out(const bc_output_t *o, double *f) {
+    int i = 0;
+    f[i++] = (double)o->tau[0]; f[i++] = (double)o->tau[1]; f[i++] = (double)o->tau[2];
+    f[i++] = o->mode; f[i++] = o->faults; f[i++] = o->reject; f[i++] = o->mpc_solved;
+    f[i++] = o->mpc_code; f[i++] = o->mpc_iters; f[i++] = o->mpc_flags;
+    f[i++] = (double)o->mpc_grad_norm; f[i++] = o->idqp_flags; f[i++] = o->idqp_iters;
+    f[i++] = (double)o->alip[0]; f[i++] = (double)o->alip[1];
+    f[i++] = (double)o->plan[0]; f[i++] = (double)o->plan[1];
+    f[i++] = (double)o->com[0]; f[i++] = (double)o->com[1];
+    f[i++] = (double)o->lc; f[i++] = (double)o->grf[0]; f[i++] = (double)o->grf[1];
+    f[i++] = 0.0; f[i++] = 0.0;
+}
+
+/* mode: 0 whole step, 1 fast step only, 2 MPC step only, 3 no-input tick. */
+void bc_shim_step(void *mem, int mode, unsigned seq, unsigned t_us, const double *q,
+                  const double *qd, double h_ref, double th_ref, int enable, double *out) {
+    bc_shim_t *s = (bc_shim_t *)mem;
+    bc_input_t in;
+    bc_output_t o;
+    int i;
+    memset(&o, 0, sizeof o);
+    in.seq = seq; in.t_us = t_us;
+    for (i = 0; i < BC_NQ; i++) { in.q[i] = (real_t)q[i]; in.qd[i] = (real_t)qd[i]; }
+    in.h_ref = (real_t)h_ref; in.th_ref = (real_t)th_ref; in.enable = enable;
+    if (mode == 0) bc_ctrl_step(&s->ctrl, &in, &o);
+    else if (mode == 1) bc_ctrl_fast_step(&s->ctrl, &in, &o);
+    else if (mode == 2) { bc_ctrl_mpc_step(&s->ctrl); return; }
+    else bc_ctrl_no_input(&s->ctrl, t_us, &o);
+    pack_out(&o, out);
+}
+
+void bc_shim_reset(void *mem) { bc_ctrl_reset(&((bc_shim_t *)mem)->ctrl); }
+unsigned bc_shim_rejects(void *mem, int reason) {
+    return (reason >= 0 && reason < BC_REJ_N) ? ((bc_shim_t *)mem)->ctrl.rejects[reason] : 0u;
+}
+
+/* Kinematics: out = com2 comd2 jc6 jcdqd2 d9 h3 lc al3 aldqd l_ankle pc6 th3 (39). */
+void bc_shim_model_eval(const double *q, const double *qd, double *out) {
+    bc_model_t m;
+    bc_kin_t k;
+    real_t rq[BC_NQ], rqd[BC_NQ];
+    int i, j, n = 0;
+    bc_model_default(&m);
+    for (i = 0; i < BC_NQ; i++) { rq[i] = (real_t)q[i]; rqd[i] = (real_t)qd[i]; }
+    bc_model_eval(&m, rq, rqd, &k);
+    for (i = 0; i < 2; i++) out[n++] = (double)k.com[i];
+    for (i = 0; i < 2; i++) out[n++] = (double)k.comd[i];
+    for (i = 0; i < 2; i++) for (j = 0; j < 3; j++) out[n++] = (double)k.jc[i][j];
+    for (i = 0; i < 2; i++) out[n++] = (double)k.jcdqd[i];
+    for (i = 0; i < 3; i++) for (j = 0; j < 3; j++) out[n++] = (double)k.d[i][j];
+    for (i = 0; i < 3; i++) out[n++] = (double)k.h[i];
+    out[n++] = (double)k.lc;
+    for (i = 0; i < 3; i++) out[n++] = (double)k.al[i];
+    out[n++] = (double)k.aldqd;
+    out[n++] = (double)k.l_ankle;
+    for (i = 0; i < 3; i++) for (j = 0; j < 2; j++) out[n++] = (double)k.pc[i][j];
+    for (i = 0; i < 3; i++) out[n++] = (double)k.th[i];
+}
+
+int bc_shim_stance(double h, double *q) {
+    bc_model_t m;
+    real_t rq[BC_NQ];
+    int err, i;
+    bc_model_default(&m);
+    err = bc_model_stance(&m, (real_t)h, rq);
+    for (i = 0; i < BC_NQ; i++) q[i] = (double)rq[i];
+    return err;
+}
+
+static bc_mpc_cfg_t g_mcfg;
+static bc_mpc_prob_t g_prob;
+static bc_mpc_ws_t g_ws;
+
+/* Standalone MPC problem: solver, horizon, cp_form, disc, height z. */
+int bc_shim_mpc_setup(int solver, int horizon, int cp_form, int disc, double z) {
+    bc_mpc_cfg_default(&g_mcfg);
+    g_mcfg.solver = solver ? BC_SOLVER_NGD : BC_SOLVER_NEWTON;
+    g_mcfg.horizon = horizon;
+    g_mcfg.cp_form = cp_form ? BC_CP_SEED : BC_CP_DCM;
+    g_mcfg.disc = disc ? BC_DISC_EULER : BC_DISC_ZOH;
+    g_ws.valid = 0;
+    return bc_mpc_setup(&g_mcfg, BC_R(40.0), BC_R(9.81), (real_t)z, &g_prob);
+}
+
+/* prob = zeta vmax0 vmax1 c0 c1 ad(4) bd(4) */
+void bc_shim_mpc_prob(double *out) {
+    int i, j, n = 0;
+    out[n++] = (double)g_prob.zeta;
+    out[n++] = (double)g_prob.vmax[0]; out[n++] = (double)g_prob.vmax[1];
+    out[n++] = (double)g_prob.c[0]; out[n++] = (double)g_prob.c[1];
+    for (i = 0; i < 2; i++) for (j = 0; j < 2; j++) out[n++] = (double)g_prob.alip.ad[i][j];
+    for (i = 0; i < 2; i++) for (j = 0; j < 2; j++) out[n++] = (double)g_prob.alip.bd[i][j];
+}
+
+/* Solve; warm uses V_io as the start. info = code iters cost grad_norm flags. */
+void bc_shim_mpc_solve(const double *s0, const double *vprev, int warm, int max_iter,
+                       double *v_io, double *info) {
+    real_t rs[2], rv[2];
+    bc_mpc_result_t r;
+    int k, n = g_prob.horizon;
+    rs[0] = (real_t)s0[0]; rs[1] = (real_t)s0[1];
+    rv[0] = (real_t)vprev[0]; rv[1] = (real_t)vprev[1];
+    if (warm) {
+        for (k = 0; k < n; k++) { g_ws.v[k][0] = (real_t)v_io[2 * k]; g_ws.v[k][1] = (real_t)v_io[2 * k + 1]; }
+        g_ws.valid = 1;
+    }
+    bc_mpc_solve(&g_mcfg, &g_prob, &g_ws, rs, rv, warm, max_iter, &r);
+    for (k = 0; k < n; k++) { v_io[2 * k] = (double)g_ws.v[k][0]; v_io[2 * k + 1] = (double)g_ws.v[k][1]; }
+    info[0] = r.code; info[1] = r.iters; info[2] = (double)r.cost; info[3] = (double)r.grad_norm;
+    info[4] = r.flags;
+}
+
+double bc_shim_mpc_cost(const double *s0, const double *vprev, const double *v) {
+    real_t rs[2], rv[2], vv[2 * BC_P_MAX];
+    int k;
+    rs[0] = (real_t)s0[0]; rs[1] = (real_t)s0[1];
+    rv[0] = (real_t)vprev[0]; rv[1] = (real_t)vprev[1];
+    for (k = 0; k < 2 * g_prob.horizon; k++) vv[k] = (real_t)v[k];
+    g_ws.zeta_eff = g_prob.zeta;
+    return (double)bc_mpc_cost(&g_mcfg, &g_prob, &g_ws, rs, rv, vv);
+}
+
+/* Dense QP: min 1/2 x'Gx + g'x s.t. Cx >= d. Returns a bc_err_t; iters in *iters. */
+int bc_shim_qp_solve(int n, int m, const double *G, const double *g, const double *C,
+                     const double *d, int max_iter, double *x, double *lam, int *iters) {
+    static bc_qp_t qp;
+    int i, err;
+    if (n < 1 || n > BC_QP_NMAX || m < 0 || m > BC_QP_MMAX) return BC_ERR_ARG;
+    qp.n = n; qp.m = m;
+    for (i = 0; i < n * n; i++) qp.G[i] = (real_t)G[i];
+    for (i = 0; i < n; i++) qp.g[i] = (real_t)g[i];
+    for (i = 0; i < m * n; i++) qp.C[i] = (real_t)C[i];
+    for (i = 0; i < m; i++) qp.d[i] = (real_t)d[i];
+    err = bc_qp_solve(&qp, max_iter, BC_REAL_IS_FLOAT ? BC_R(1e-5) : BC_R(1e-9));
+    for (i = 0; i < n; i++) x[i] = (double)qp.x[i];
+    for (i = 0; i < m; i++) lam[i] = (double)qp.lam[i];
+    *iters = qp.iters;
+    return err;
+}
+
+/* ID-QP at (q, qd) with refs = h_ref th_ref lc_ref lc_rate ua_ref u_prev(3). Exports the
+ * QP it solved (G 9, g 3, C m x 3, d m; m in *m_out) and tau (3), qdd (3), flags. */
+int bc_shim_idqp(const double *q, const double *qd, const double *refs, double *G, double *g,
+                 double *C, double *d, int *m_out, double *tau, double *qdd, int *flags) {
+    static bc_qp_t qp;
+    bc_model_t m;
+    bc_idqp_cfg_t cfg;
+    bc_kin_t k;
+    bc_idqp_ref_t ref;
+    bc_idqp_out_t o;
+    real_t rq[BC_NQ], rqd[BC_NQ];
+    int i;
+    bc_model_default(&m);
+    bc_idqp_cfg_default(&cfg);
+    for (i = 0; i < BC_NQ; i++) { rq[i] = (real_t)q[i]; rqd[i] = (real_t)qd[i]; }
+    bc_model_eval(&m, rq, rqd, &k);
+    ref.h_ref = (real_t)refs[0]; ref.th_ref = (real_t)refs[1]; ref.lc_ref = (real_t)refs[2];
+    ref.lc_rate = (real_t)refs[3]; ref.ua_ref = (real_t)refs[4];
+    for (i = 0; i < BC_NQ; i++) ref.u_prev[i] = (real_t)refs[5 + i];
+    bc_idqp_solve(&cfg, &m, &k, rq, rqd, &ref, &qp, &o);
+    for (i = 0; i < 9; i++) G[i] = (double)qp.G[i];
+    for (i = 0; i < 3; i++) { g[i] = (double)qp.g[i]; tau[i] = (double)o.tau[i]; qdd[i] = (double)o.qdd[i]; }
+    for (i = 0; i < qp.m * 3; i++) C[i] = (double)qp.C[i];
+    for (i = 0; i < qp.m; i++) d[i] = (double)qp.d[i];
+    *m_out = qp.m;
+    *flags = (int)o.flags;
+    return o.err;
+}

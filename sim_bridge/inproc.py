@@ -1,0 +1,38 @@
+"""In-process transport: the firmware core's shared library, called through ctypes.
+
+The embedded default for quick runs and Monte Carlo: no network, same C code as the
+firmware host build and the MCU builds.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .core import Controller
+from .transport import ControllerSettings, StepInput, StepOutput
+
+
+class InprocTransport:
+    def __init__(self, settings: ControllerSettings | None = None):
+        self.ctrl: Controller | None = None
+        self.reset(settings or ControllerSettings())
+
+    def reset(self, settings: ControllerSettings) -> None:
+        self.settings = settings
+        self.ctrl = Controller(precision=settings.precision, solver=settings.solver,
+                               horizon=settings.horizon,
+                               mpc_period_ticks=settings.mpc_period_ticks)
+
+    def step(self, inp: StepInput) -> StepOutput:
+        t0 = time.perf_counter_ns()
+        o = self.ctrl.step(inp.seq, int(round(inp.t_s * 1e6)), inp.q, inp.qd, inp.h_ref,
+                           inp.torso_ref, inp.enable)
+        dt_us = (time.perf_counter_ns() - t0) * 1e-3
+        return StepOutput(tau=o[0:3].copy(), mode=int(o[3]), faults=int(o[4]),
+                          mpc_code=int(o[7]), mpc_iters=int(o[8]), mpc_grad_norm=float(o[10]),
+                          mpc_solved=bool(o[6]), solve_us=dt_us, alip=o[13:15].copy(),
+                          plan=o[15:17].copy(), com=o[17:19].copy(), lc=float(o[19]))
+
+    def close(self) -> None:
+        self.ctrl = None
