@@ -45,7 +45,7 @@ class LimitConfig:
     ground_margin_m: float = 0.0  # knee, hip and head heights >= this [m]
     mid_constraints: bool = True  # also impose the path constraints at interval midpoints
     reg_weight: float = 1e-6  # weight of the acceleration regulariser (makes the NLP regular)
-    ramp: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0)  # continuation, x ankle-strategy bound
+    ramp: tuple[float, ...] = (0.5, 1.0)  # continuation, x ankle-strategy bound
     max_iter: int = 3000
     tol: float = 1e-8
     print_level: int = 0

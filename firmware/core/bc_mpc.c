@@ -4,12 +4,19 @@
 void bc_mpc_cfg_default(bc_mpc_cfg_t *c) {
     c->horizon = BC_P_MAX < 20 ? BC_P_MAX : 20;
     c->dt = BC_R(0.05);
-    c->w_s[0] = BC_R(2500.0); c->w_s[1] = BC_R(10.0);   /* seed table 4.1 */
+    /* Seed table 4.1 except the weight on L: with the seed's 10 the closed loop on the
+     * TPM settles x_c with a 2.3 s time constant (measured; the ALIP cost trades
+     * 2500 x^2 against 10 (m z xdot)^2), too slow for the 3 s / 5 mm RIST bar. 1 gives
+     * about 0.5 s. bc_mpc_cfg_seed() restores the seed's values. */
+    c->w_s[0] = BC_R(2500.0); c->w_s[1] = BC_R(1.0);
     c->w_d[0] = BC_R(100.0);  c->w_d[1] = BC_R(0.0);
     c->w_v2 = BC_R(1.0);
     c->w_cp = BC_R(100.0);
     c->d_max = BC_R(0.1);
-    c->lc_max = BC_R(-1.0);
+    /* L_c bound: the nominal stance's centroidal inertia (4.0 kg m^2) times a 0.1 rad
+     * body rotation over the 1 s horizon. A larger L_c held over the horizon is not
+     * realisable with the torso held upright, and the ALIP would count on it. */
+    c->lc_max = BC_R(0.4);
     c->cp_form = BC_CP_DCM;
     c->disc = BC_DISC_ZOH;
     c->solver = BC_SOLVER_NEWTON;
@@ -27,6 +34,14 @@ void bc_mpc_cfg_default(bc_mpc_cfg_t *c) {
     c->lm_lambda = BC_R(1e-3);
     c->relax_margin = BC_R(0.9);
     c->guess_clip = BC_R(0.95);
+}
+
+void bc_mpc_cfg_seed(bc_mpc_cfg_t *c) {
+    bc_mpc_cfg_default(c);
+    c->w_s[1] = BC_R(10.0);
+    c->lc_max = BC_R(-1.0);   /* derived: zeta */
+    c->cp_form = BC_CP_SEED;
+    c->disc = BC_DISC_EULER;
 }
 
 int bc_mpc_setup(const bc_mpc_cfg_t *cfg, real_t mass, real_t g, real_t z,

@@ -53,6 +53,9 @@ typedef struct {
 } bc_mpc_cfg_t;
 
 void bc_mpc_cfg_default(bc_mpc_cfg_t *c);
+/* The seed's table 4.1 exactly, its capture form c = [0, 1] and modified Euler, for
+ * reproducing its results. */
+void bc_mpc_cfg_seed(bc_mpc_cfg_t *c);
 
 /* Problem data, rebuilt when the height reference changes (bc_mpc_setup). */
 typedef struct {

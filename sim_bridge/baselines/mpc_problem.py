@@ -33,8 +33,9 @@ class MPCParams:
     z: float = 0.9  # COM height = h_ref (m)
     dt: float = 0.05  # window length (s)
     P: int = 20  # horizon (windows)
-    W_s: tuple[float, float] = (2500.0, 10.0)  # diag of the state weight
+    W_s: tuple[float, float] = (2500.0, 1.0)  # diag of the state weight (seed: 2500, 10)
     W_delta: tuple[float, float] = (100.0, 0.0)  # diag of the input-change weight
+    lc_max: float = 0.4  # L_c bound (kg m^2/s); <= 0 means zeta (the seed preset)
     w_v2: float = 1.0  # input log-barrier gain
     w_cp: float = 100.0  # capture log-barrier gain
     s_ref: tuple[float, float] = (0.0, 0.0)  # state reference [m, kg m^2/s]
@@ -65,8 +66,10 @@ class MPCParams:
 
     @cached_property
     def vmax(self) -> np.ndarray:
-        """Input bounds [vmax_Lc = zeta (kg m^2/s), vmax_ua = m g d_max (N m)]."""
-        return np.array([self.zeta, self.m * self.g * self.d_max])
+        """Input bounds [vmax_Lc (kg m^2/s), vmax_ua = m g d_max (N m)]; vmax_Lc = lc_max,
+        or zeta when lc_max <= 0 (docs/mpc_cost.md)."""
+        lc = self.lc_max if self.lc_max > 0 else self.zeta
+        return np.array([lc, self.m * self.g * self.d_max])
 
     @cached_property
     def c(self) -> np.ndarray:

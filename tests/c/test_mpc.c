@@ -52,7 +52,7 @@ static void random_point(unsigned *seed, real_t s0[2], real_t vp[2], real_t *v, 
     vp[1] = (real_t)bc_test_uniform(seed, -10.0, 10.0);
     bc_mpc_guess(&cfg, &prob, &ws, s0);
     for (k = 0; k < n; k++) {
-        v[2 * k] = ws.v[k][0] + (real_t)bc_test_uniform(seed, -0.5, 0.5);
+        v[2 * k] = BC_R(0.5) * ws.v[k][0] + prob.vmax[0] * (real_t)bc_test_uniform(seed, -0.3, 0.3);
         v[2 * k + 1] = ws.v[k][1] + (real_t)bc_test_uniform(seed, -1.0, 1.0);
     }
 }

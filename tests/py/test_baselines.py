@@ -73,7 +73,8 @@ def test_derived_constants() -> None:
     p = mp.MPCParams()
     w = math.sqrt(9.81 / 0.9)
     assert p.zeta == pytest.approx(40 * 0.9 * w * 0.1, rel=1e-15)
-    np.testing.assert_allclose(p.vmax, [p.zeta, 40 * 9.81 * 0.1], rtol=1e-15)
+    np.testing.assert_allclose(p.vmax, [0.4, 40 * 9.81 * 0.1], rtol=1e-15)
+    np.testing.assert_allclose(mp.MPCParams(lc_max=0).vmax[0], p.zeta, rtol=1e-15)
     np.testing.assert_allclose(p.c, [40 * 0.9 * w, 1.0], rtol=1e-15)
     np.testing.assert_allclose(mp.MPCParams(capture="seed").c, [0.0, 1.0])
     with pytest.raises(ValueError):
@@ -91,7 +92,8 @@ def test_cost_matches_the_definition(P: int, disc: str, cap: str) -> None:
     s0 = np.array([0.01, 1.0])
     for _ in range(5):
         vp = rng.uniform(-0.3, 0.3, 2) * p.vmax
-        V = mp.lqr_rollout_guess(p, s0) + rng.normal(size=2 * P) * 0.2
+        V = np.clip(mp.lqr_rollout_guess(p, s0) + rng.normal(size=2 * P) * 0.05 * np.tile(p.vmax, P),
+                    -0.97 * np.tile(p.vmax, P), 0.97 * np.tile(p.vmax, P))
         f = mp.cost(p, V, s0, vp)
         assert np.isfinite(f)
         assert f == pytest.approx(direct_cost(p, V, s0, vp), rel=1e-12)
@@ -134,7 +136,8 @@ def test_analytic_gradient_and_hessian_match_central_differences(P: int, disc: s
     rng = np.random.default_rng(100 + P)
     for s0 in states(p, 3, seed=P):
         vp = rng.uniform(-0.3, 0.3, 2) * p.vmax
-        V = mp.lqr_rollout_guess(p, s0) + rng.normal(size=2 * P) * 0.3
+        V = np.clip(mp.lqr_rollout_guess(p, s0) + rng.normal(size=2 * P) * 0.05 * np.tile(p.vmax, P),
+                    -0.97 * np.tile(p.vmax, P), 0.97 * np.tile(p.vmax, P))
         assert mp.in_domain(p, V, s0)
         g = mp.gradient(p, V, s0, vp)
         h = 1e-5

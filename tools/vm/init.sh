@@ -36,6 +36,15 @@ done
 # msize: larger 9p messages make reading Python's many small files noticeably faster.
 opts=trans=virtio,version=9p2000.L,msize=512000
 mount -t 9p -o "$opts,ro,cache=loose" hostroot /newroot || die "mount host root"
+# System mounts first, so a share below /tmp is not hidden by the tmpfs.
+mount -t proc proc /newroot/proc
+mount -t sysfs sysfs /newroot/sys
+mount -t devtmpfs devtmpfs /newroot/dev
+mkdir -p /newroot/dev/pts /newroot/dev/shm 2>/dev/null
+mount -t devpts devpts /newroot/dev/pts
+mount -t tmpfs tmpfs /newroot/dev/shm
+mount -t tmpfs tmpfs /newroot/tmp || die "mount /tmp"
+mount -t tmpfs tmpfs /newroot/run
 # The read-write shares; a work folder that contains the repo is mounted first.
 shares="repo:$repo"
 if [ -n "$work" ]; then
@@ -45,16 +54,9 @@ if [ -n "$work" ]; then
   esac
 fi
 for s in $shares; do
+  mkdir -p "/newroot${s#*:}" 2>/dev/null   # needed only under a tmpfs such as /tmp
   mount -t 9p -o "$opts,cache=none" "${s%%:*}" "/newroot${s#*:}" || die "mount ${s#*:}"
 done
-mount -t proc proc /newroot/proc
-mount -t sysfs sysfs /newroot/sys
-mount -t devtmpfs devtmpfs /newroot/dev
-mkdir -p /newroot/dev/pts /newroot/dev/shm 2>/dev/null
-mount -t devpts devpts /newroot/dev/pts
-mount -t tmpfs tmpfs /newroot/dev/shm
-mount -t tmpfs tmpfs /newroot/tmp || die "mount /tmp"
-mount -t tmpfs tmpfs /newroot/run
 [ -d "/newroot$run" ] || die "run folder $run not visible in the guest"
 
 # The host's iproute2 (busybox ip cannot create vcan links).

@@ -19,10 +19,16 @@
 # failures (no kernel, the VM did not boot, died, or timed out) exit 125 with the reason
 # and the tail of the guest console (build/vm/console-last.log) on stderr.
 #
-# Environment: VM_RUN_FORCE_VM=1 (use the VM even if the host has vcan), VM_RUN_SMP (2),
+# --timeout SEC (default 1800, 0 = none) bounds the whole VM run; the boot alone is bounded
+# by VM_RUN_BOOT_TIMEOUT.  Readiness is a file the guest writes once vcan0 is up.
+#
+# Environment: VM_RUN_FORCE_VM=1 (use the VM even if the host has vcan), VM_RUN_SMP (1:
+# with 2 vCPUs, Python runs 2-5x slower under TCG on a loaded 2-core host, measured),
 # VM_RUN_MEM (MiB, 2048), VM_RUN_BOOT_TIMEOUT (s, 180), VM_RUN_KERNEL_PKG (a
 # linux-image-6.1.0-N-amd64 package name; default: the cached one, else the one
-# linux-image-amd64 depends on), VM_RUN_QUIET=1 (no timing line on stderr).
+# linux-image-amd64 depends on), VM_RUN_PVH=0 (boot the compressed bzImage instead of the
+# extracted ELF), VM_RUN_APPEND (extra kernel arguments), VM_RUN_QUIET=1 (no notes on
+# stderr).
 set -euo pipefail
 
 prog=vm_run.sh
@@ -80,8 +86,10 @@ if [ "${VM_RUN_FORCE_VM:-0}" != 1 ] && host_has_vcan; then
   for e in ${extra_env[@]+"${extra_env[@]}"}; do
     case $e in *=*) export "${e%%=*}=${e#*=}" ;; esac
   done
+  # A timeout here is coreutils timeout's: exit status 124.
+  tmo=(); [ "$timeout_s" -gt 0 ] && tmo=(timeout --kill-after=10 "$timeout_s")
   # shellcheck disable=SC2016
-  exec "${unshare_n[@]}" -- bash -c '
+  exec ${tmo[@]+"${tmo[@]}"} "${unshare_n[@]}" -- bash -c '
     set -e
     ip link set lo up
     ip route add 224.0.0.0/4 dev lo
@@ -242,7 +250,7 @@ esac
 
 qpid=; tpids=()
 cleanup() {
-  [ -n "$qpid" ] && kill "$qpid" 2>/dev/null
+  [ -n "$qpid" ] && kill "$qpid" 2>/dev/null && wait "$qpid" 2>/dev/null
   for p in ${tpids[@]+"${tpids[@]}"}; do kill "$p" 2>/dev/null; done
   return 0
 }
@@ -260,9 +268,15 @@ tail -n +1 -f -s 0.2 --pid="$qpid" "$run/stderr" >&2 &
 tpids+=($!)
 
 boot_timeout=${VM_RUN_BOOT_TIMEOUT:-180}
-fail=; boot_s=
+fail=; boot_s=; done_s=
 while kill -0 "$qpid" 2>/dev/null; do
   if [ -z "$boot_s" ] && [ -e "$run/booted" ]; then boot_s=$(elapsed "$t_boot"); fi
+  # The status is written just before the power-off, which must not take long.
+  if [ -z "$done_s" ] && [ -e "$run/status" ]; then done_s=$(now); fi
+  if [ -n "$done_s" ] && awk -v s="$(elapsed "$done_s")" 'BEGIN { exit !(s > 30) }'; then
+    note "the VM did not power off 30 s after the command ended; stopping it"
+    kill "$qpid" 2>/dev/null || true; break
+  fi
   if [ -z "$boot_s" ] && awk -v s="$(elapsed "$t_boot")" -v l="$boot_timeout" \
        'BEGIN { exit !(s > l) }'; then
     fail="the VM did not get ready within ${boot_timeout} s (VM_RUN_BOOT_TIMEOUT)"; break
@@ -275,6 +289,7 @@ while kill -0 "$qpid" 2>/dev/null; do
 done
 if [ -n "$fail" ]; then kill "$qpid" 2>/dev/null || true; fi
 qrc=0; wait "$qpid" || qrc=$?
+if [ -z "$boot_s" ] && [ -e "$run/booted" ]; then boot_s="<$(elapsed "$t_boot")"; fi
 qpid=
 for p in "${tpids[@]}"; do wait "$p" 2>/dev/null || true; done
 tpids=()
@@ -294,6 +309,7 @@ if [ -n "$fail" ]; then
   exit 125
 fi
 rc=$(cat "$run/status")
+case $rc in ''|*[!0-9]*) die "unreadable exit status '$rc' in $run/status" ;; esac
 note "VM ready after ${boot_s:-?} s, total ${total_s} s (kernel $kver), command status $rc"
 rm -rf "$run"
 # Keep only the newest few run folders of failed runs.

@@ -1,0 +1,213 @@
+"""One closed-loop run of a scenario: scenario -> Plant -> transport -> Recorder -> metrics.
+
+Tick k (1 kHz control, MuJoCo timestep 1 ms): the plant's measurement at t_k (through its
+encoder model) goes to the controller as seq = k, t = t_k; the controller's torque drives
+the plant over [t_k, t_k + 1 ms]; the Recorder keeps the row (run.npz, see sim_bridge.plant)
+and sim_bridge.metrics turns the rows into the run JSON.
+
+    scn = scenario.load("tests/scenarios/rist.toml")
+    with make_transport("inproc", scn.controller) as tr:   # or tr = ...; tr.close()
+        result = run_scenario(scn, 0, tr, Path("out"))
+
+Transports are anything with the `sim_bridge.transport.Transport` interface; "inproc" is
+the C core through ctypes, "lcm" and "can" come from `sim_bridge.hil` (imported lazily).
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import importlib.util
+import math
+import time
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from . import metrics
+from .plant import Plant, PushSpec, Recorder
+from .scenario import Scenario, ScenarioError, parse
+from .transport import ControllerSettings, StepInput, Transport
+
+TRANSPORTS = ("inproc", "lcm", "can")
+HIL_TRANSPORTS = ("lcm", "can")
+
+
+class TransportUnavailable(RuntimeError):
+    """A transport was asked for that this installation cannot provide."""
+
+
+# ---------------------------------------------------------------- scenario loading
+def load_scenario(path: str | Path, duration_s: float | None = None) -> Scenario:
+    """Load and validate a scenario file; `duration_s` overrides the file's duration.
+
+    The override goes through the same validation (a height step or push after the new end
+    is refused by name). Raises ScenarioError for a malformed file, FileNotFoundError when
+    it does not exist.
+    """
+    path = Path(path)
+    text = path.read_text()
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path.name}: not valid TOML: {e}") from None
+    if duration_s is not None:
+        data["duration_s"] = duration_s
+    try:
+        return parse(data, path.name)
+    except ScenarioError as e:
+        extra = f" (with --duration {duration_s:g})" if duration_s is not None else ""
+        raise ScenarioError(f"{path.name}{extra}: {e}") from None
+
+
+def with_pushes(scn: Scenario, pushes: tuple) -> Scenario:
+    """The scenario with its [[push]] list replaced (scenario.Push entries)."""
+    return dataclasses.replace(scn, pushes=tuple(pushes))
+
+
+# ---------------------------------------------------------------- transports
+def make_transport(name: str, settings: ControllerSettings | None = None) -> Transport:
+    """A controller transport by name: "inproc" (C core, ctypes), "lcm" or "can" (HIL).
+
+    The HIL transports live in sim_bridge.hil, which must provide
+    `make_transport(name, settings) -> Transport`.
+    """
+    settings = settings or ControllerSettings()
+    if name == "inproc":
+        from .inproc import InprocTransport
+        return InprocTransport(settings)
+    if name in HIL_TRANSPORTS:
+        if importlib.util.find_spec("sim_bridge.hil") is None:
+            raise TransportUnavailable(
+                f"transport {name!r} needs the HIL module sim_bridge.hil, which is not "
+                f"installed in this tree; use --transport inproc")
+        hil = importlib.import_module("sim_bridge.hil")
+        factory = getattr(hil, "make_transport", None)
+        if factory is None:
+            raise TransportUnavailable(f"sim_bridge.hil has no make_transport(name, settings);"
+                                       f" cannot build the {name!r} transport")
+        return factory(name, settings)
+    raise TransportUnavailable(f"unknown transport {name!r}; choose one of "
+                               f"{', '.join(TRANSPORTS)}")
+
+
+# ---------------------------------------------------------------- one run
+def gravity_torque(plant: Plant) -> np.ndarray:
+    """qfrc_bias (gravity + Coriolis) at the plant's current, forwarded state (N m)."""
+    mujoco.mj_forward(plant.model, plant.data)
+    return plant.data.qfrc_bias.copy()
+
+
+def _failed_hard(meas: Any, report: Any, out: Any, tau_max: np.ndarray) -> bool:
+    """A tick that already makes the run fail (metrics' clean-run conditions)."""
+    return bool(out.faults or meas.branch_flip or meas.limit_hit.any() or report.tipped
+                or report.slipped or np.any(np.abs(out.tau) > tau_max + 1e-9))
+
+
+def run_scenario(scn: Scenario, run_index: int, transport: Transport, out_dir: Path | None,
+                 *, plots: bool = True, video: bool = False, seed: int | None = None,
+                 stop_on_fail: bool = False, video_kw: dict[str, Any] | None = None
+                 ) -> dict[str, Any]:
+    """Run `scn.draw(run_index)` closed loop through `transport`; return the run JSON.
+
+    seed: overrides the scenario's base seed (the draw is from [seed, run_index]).
+    out_dir: if given, writes run.npz, run.json, the plots (plots=True) and run.mp4
+    (video=True; video_kw go to sim_bridge.video.render_video: fps, width,
+    height, max_s) there. stop_on_fail: end the run at the first tick that already fails it
+    (fault, joint limit, foot violation, branch flip, torque over limit); the JSON then
+    covers the ticks run and says `stopped_early`. Used by the push sweep.
+    """
+    if seed is not None:
+        scn = dataclasses.replace(scn, seed=int(seed))
+    spec = scn.draw(run_index)
+    wall0 = time.perf_counter()
+    plant = Plant(spec.plant)
+    pushes: tuple[PushSpec, ...] = spec.pushes
+    meas = plant.reset(spec.q0, spec.qd0, pushes=pushes)
+    # Pre-fill a delay FIFO with the start state's gravity torque, so the robot does not
+    # sag during the first delay_steps ticks (and reset again with that fill).
+    if plant.delay_steps:
+        fill = gravity_torque(plant)
+        meas = plant.reset(spec.q0, spec.qd0, tau_fill=fill, pushes=pushes)
+    transport.reset(scn.controller)
+    rec = Recorder()
+    ref = scn.reference
+    n_ticks = int(round(scn.duration_s / plant.dt))
+    tau_max = plant.tau_max
+    stopped_early = False
+    for k in range(n_ticks):
+        t = k * plant.dt
+        h_ref = ref.h_at(t)
+        out = transport.step(StepInput(t_s=t, seq=k, q=meas.q, qd=meas.qd, h_ref=h_ref,
+                                       torso_ref=ref.torso_rad, enable=True))
+        report, nxt = plant.step(out.tau)
+        rec.append(meas, out, report, h_ref, ref.torso_rad)
+        if stop_on_fail and _failed_hard(meas, report, out, tau_max):
+            stopped_early = True
+            break
+        meas = nxt
+        if not (np.all(np.isfinite(meas.q_true)) and np.all(np.abs(meas.q_true) < 1e3)):
+            stopped_early = True        # the simulation blew up: keep what is finite
+            break
+    arrays = rec.arrays(plant)          # its "seed" is the plant's noise seed
+    arrays["scenario_seed"] = np.array(int(scn.seed))
+    arrays["run_index"] = np.array(int(run_index))
+    result = metrics.summarize(arrays, scn.kind)
+    wall = time.perf_counter() - wall0
+    result.update(scenario=scn.name or scn.kind, run_index=int(run_index), seed=int(scn.seed),
+                  duration_s=float(scn.duration_s), ticks=len(rec.rows),
+                  stopped_early=stopped_early, wall_s=round(wall, 3),
+                  realtime_factor=round(len(rec.rows) * plant.dt / wall, 2) if wall else None,
+                  plant={"mass_scale": list(map(float, spec.plant.mass_scale)),
+                         "length_scale": list(map(float, spec.plant.length_scale)),
+                         "actuation_delay_ms": float(spec.plant.actuation_delay_ms),
+                         "encoder": spec.plant.encoder},
+                  q0=[float(x) for x in spec.q0], qd0=[float(x) for x in spec.qd0])
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        npz = out_dir / "run.npz"
+        np.savez_compressed(npz, **arrays)
+        files = {"npz": npz.name}
+        if plots:
+            from .plots import plot_run
+            files["plots"] = [p.name for p in plot_run(npz, out_dir)]
+        if video:
+            from .video import render_video
+            try:
+                files["video"] = render_video(npz, out_dir / "run.mp4",
+                                              **(video_kw or {})).name
+            except Exception as e:  # noqa: BLE001 - a missing GL stack must not lose the run
+                files["video"] = None
+                result["video_error"] = str(e)[-500:]
+        files["json"] = "run.json"
+        result["files"] = files
+        (out_dir / "run.json").write_text(json_dumps(result, indent=2) + "\n")
+    return result
+
+
+def json_dumps(obj: Any, **kw: Any) -> str:
+    """json.dumps that turns numpy scalars and non-finite floats into JSON values."""
+    import json
+
+    def default(o: Any) -> Any:
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, Path):
+            return str(o)
+        raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+    def clean(o: Any) -> Any:
+        if isinstance(o, float) and not math.isfinite(o):
+            return None
+        if isinstance(o, dict):
+            return {str(k): clean(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [clean(v) for v in o]
+        return o
+
+    return json.dumps(clean(obj), default=default, allow_nan=False, **kw)
