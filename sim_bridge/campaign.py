@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import dataclasses
 import sys
 import time
 import traceback
@@ -31,6 +32,10 @@ from .runner import json_dumps, make_transport, run_scenario
 from .scenario import Scenario
 
 ERRORS = ("x_c_m", "h_m", "torso_rad")
+
+
+class ExecutorUnavailable(RuntimeError):
+    """The requested executor cannot be reached or built."""
 
 
 def run_one(scn: Scenario, index: int, transport: str = "inproc", out_dir: str | None = None,
@@ -63,7 +68,11 @@ def make_executor(spec: str, workers: int) -> Iterator[cf.Executor]:
         from dask.distributed import Client
 
         address = "tcp://" + spec.split("://", 1)[1]
-        client = Client(address, timeout="20s")
+        try:
+            client = Client(address, timeout="20s")
+        except (OSError, TimeoutError) as e:
+            raise ExecutorUnavailable(f"cannot reach the dask scheduler at {address}: {e}") \
+                from None
         try:
             yield client.get_executor()
         finally:
@@ -218,3 +227,154 @@ def campaign(scn: Scenario, runs: int, *, workers: int = 2, executor: str = "loc
                 f.write(json_dumps({k: v for k, v in r.items() if k != "traceback"}) + "\n")
         (out_dir / "campaign.json").write_text(json_dumps(summary, indent=2) + "\n")
     return summary, results
+
+
+# ---------------------------------------------------------------- push sweep
+PUSH_DEFAULT = {"t_s": 1.0, "duration_s": 0.02, "body": "torso"}
+ANKLE_M, ANKLE_Z, ANKLE_DMAX = 40.0, 0.9, 0.1       # SPEC 9: analytic ankle-strategy bound
+
+
+def push_height(body: str = "torso") -> float:
+    """Height (m) of a body's COM at the nominal stance of the nominal plant."""
+    import mujoco
+
+    from .plant import NOMINAL_Q, Plant
+
+    p = Plant()
+    p.reset(NOMINAL_Q)
+    mujoco.mj_forward(p.model, p.data)
+    return float(p.data.xipos[p.body_ids[body], 2])
+
+
+def ankle_bound_ns(h_push: float, g: float = 9.81) -> float:
+    """J = m z omega d_max / h_push, omega = sqrt(g / z) (N s)."""
+    return ANKLE_M * ANKLE_Z * float(np.sqrt(g / ANKLE_Z)) * ANKLE_DMAX / h_push
+
+
+def push_template(scn: Scenario) -> dict[str, Any]:
+    """The sweep's push: timing and body from the scenario's first [[push]], else defaults."""
+    if scn.pushes:
+        p = scn.pushes[0]
+        return {"t_s": p.t_s, "duration_s": p.duration_s, "body": p.body}
+    return dict(PUSH_DEFAULT)
+
+
+def probe_push(scn: Scenario, impulse_ns: float, direction: int,
+               transport: str = "inproc") -> dict[str, Any]:
+    """One run with a single push of |impulse_ns| along direction (+1/-1); compact result."""
+    from .scenario import Push
+
+    tpl = push_template(scn)
+    push = Push(t_s=tpl["t_s"], force_n=impulse_ns / tpl["duration_s"],
+                duration_s=tpl["duration_s"], body=tpl["body"], direction=direction)
+    s = dataclasses.replace(scn, kind="push", pushes=(push,))
+    tr = make_transport(transport, s.controller)
+    try:
+        r = run_scenario(s, 0, tr, None, plots=False, stop_on_fail=True)
+    finally:
+        tr.close()
+    return {"impulse_ns": direction * impulse_ns, "recovered": bool(r["success"]),
+            "recovery_time_s": r.get("recovery_time_s"), "faults": r["faults"],
+            "foot_violations": r["foot_violations"], "joint_limit_hits": r["joint_limit_hits"],
+            "branch_flip": r["branch_flip"], "stopped_early_s": r["ticks"] * 1e-3
+            if r["stopped_early"] else None}
+
+
+def bisect_push(scn: Scenario, direction: int, *, start_ns: float, iters: int = 8,
+                max_ns: float = 400.0, transport: str = "inproc") -> dict[str, Any]:
+    """Largest recovered impulse along direction: grow from start_ns (x2) until a probe
+    fails, then bisect `iters` times. 0 is taken as recovered (the unpushed case)."""
+    probes = []
+    lo, hi = 0.0, None
+    j = start_ns
+    while j <= max_ns:
+        pr = probe_push(scn, j, direction, transport)
+        probes.append(pr)
+        if not pr["recovered"]:
+            hi = j
+            break
+        lo, j = j, 2.0 * j
+    if hi is None:
+        return {"direction": direction, "impulse_ns": lo, "bracket_ns": [lo, None],
+                "probes": probes, "note": f"recovered up to max_ns = {max_ns:g}"}
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        pr = probe_push(scn, mid, direction, transport)
+        probes.append(pr)
+        if pr["recovered"]:
+            lo = mid
+        else:
+            hi = mid
+    return {"direction": direction, "impulse_ns": lo, "bracket_ns": [lo, hi], "probes": probes}
+
+
+def physical_limit(path: Path) -> dict[str, float] | None:
+    """build/physical_limit.json of tools/physical_limit.py (keys limit_pos_ns, limit_neg_ns)."""
+    import json
+
+    if not path.exists():
+        return None
+    d = json.loads(path.read_text())
+    try:
+        return {"pos": abs(float(d["limit_pos_ns"])), "neg": abs(float(d["limit_neg_ns"]))}
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def push_sweep(scn: Scenario, *, iters: int = 8, start_ns: float | None = None,
+               max_ns: float = 400.0, workers: int = 2, executor: str = "local",
+               transport: str = "inproc", limit_path: Path | None = None,
+               out_dir: Path | None = None) -> dict[str, Any]:
+    """Both directions in parallel on the executor; the sweep JSON."""
+    tpl = push_template(scn)
+    h = push_height(tpl["body"])
+    bound = ankle_bound_ns(h)
+    start = bound if start_ns is None else start_ns
+    t0 = time.perf_counter()
+    with make_executor(executor, workers) as ex:
+        futs = {d: ex.submit(bisect_push, scn, d, start_ns=start, iters=iters, max_ns=max_ns,
+                             transport=transport) for d in (1, -1)}
+        res = {d: f.result() for d, f in futs.items()}
+    out: dict[str, Any] = {
+        "scenario": scn.name or scn.kind, "push": tpl, "iterations": iters,
+        "impulse_pos_ns": res[1]["impulse_ns"], "impulse_neg_ns": res[-1]["impulse_ns"],
+        "bracket_pos_ns": res[1]["bracket_ns"], "bracket_neg_ns": res[-1]["bracket_ns"],
+        "h_push_m": h, "ankle_bound_ns": bound,
+        "ankle_ratio_pos": res[1]["impulse_ns"] / bound,
+        "ankle_ratio_neg": res[-1]["impulse_ns"] / bound,
+        "physical_limit_pos_ns": None, "physical_limit_neg_ns": None,
+        "ratio_pos": None, "ratio_neg": None,
+        "probes": {"pos": res[1]["probes"], "neg": res[-1]["probes"]},
+        "wall_s": round(time.perf_counter() - t0, 2),
+    }
+    lim = physical_limit(limit_path) if limit_path is not None else None
+    if lim:
+        out.update(physical_limit_pos_ns=lim["pos"], physical_limit_neg_ns=lim["neg"],
+                   ratio_pos=out["impulse_pos_ns"] / lim["pos"] if lim["pos"] else None,
+                   ratio_neg=out["impulse_neg_ns"] / lim["neg"] if lim["neg"] else None)
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "push_sweep.json").write_text(json_dumps(out, indent=2) + "\n")
+    return out
+
+
+def push_table(s: dict[str, Any]) -> str:
+    def r(x: Any) -> str:
+        return "-" if x is None else f"{x:.3f}"
+    lines = [f"push sweep: {s['push']['duration_s']:g} s at the {s['push']['body']} COM "
+             f"(h = {s['h_push_m']:.4f} m), {s['iterations']} bisection steps",
+             f"{'direction':<10} {'impulse N s':>12} {'bracket':>20} {'/ ankle bound':>14} "
+             f"{'physical limit':>15} {'ratio':>7}"]
+    for key, name in (("pos", "+x"), ("neg", "-x")):
+        b = s[f"bracket_{key}_ns"]
+        br = f"[{b[0]:.3f}, {'-' if b[1] is None else f'{b[1]:.3f}'}]"
+        lines.append(f"{name:<10} {s[f'impulse_{key}_ns']:>12.3f} {br:>20} "
+                     f"{s[f'ankle_ratio_{key}']:>14.3f} {r(s[f'physical_limit_{key}_ns']):>15} "
+                     f"{r(s[f'ratio_{key}']):>7}")
+    lines.append(f"ankle-strategy bound J = m z omega d_max / h_push = {s['ankle_bound_ns']:.3f}"
+                 f" N s")
+    if s["physical_limit_pos_ns"] is None:
+        lines.append("physical limit: build/physical_limit.json not found "
+                     "(python tools/physical_limit.py --json build/physical_limit.json)")
+    return "\n".join(lines)

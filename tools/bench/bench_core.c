@@ -171,7 +171,9 @@ static void bench_cold(FILE *o, const double *st, int ns, const int *plist, int 
         real_t vp[BC_NV] = { BC_R(0.0), BC_R(0.0) };
         long codes[5] = { 0, 0, 0, 0, 0 }, it_sum = 0;
         int it_max = 0, rep, i;
-        double gmax = 0.0;
+        double gmax = 0.0, *mn = (double *)malloc((size_t)ns * sizeof(double));
+        bench_vec_t vf = { 0, 0, 0 };
+        for (i = 0; i < ns; i++) mn[i] = 1e300;
         bc_mpc_cfg_default(&cfg);
         cfg.horizon = plist[ip];
         if (bc_mpc_setup(&cfg, bc_model_total_mass(&model), model.g, BC_R(0.9), &prob) != BC_OK) {
@@ -189,6 +191,7 @@ static void bench_cold(FILE *o, const double *st, int ns, const int *plist, int 
                 t1 = bench_now_ns();
                 if (rep < 0) continue;
                 bench_push(&v, (double)(t1 - t0));
+                if ((double)(t1 - t0) < mn[i]) mn[i] = (double)(t1 - t0);
                 if (rep == 0) {
                     codes[r.code + 2]++;
                     it_sum += r.iters;
@@ -200,6 +203,11 @@ static void bench_cold(FILE *o, const double *st, int ns, const int *plist, int 
         fprintf(o, "%s\"P%d\": {\"P\": %d, \"states\": %d, \"reps\": %d, \"time\": ",
                 ip ? ", " : "", plist[ip], plist[ip], ns, reps);
         bench_stats_json(o, &v);
+        for (i = 0; i < ns; i++) bench_push(&vf, mn[i]);
+        fprintf(o, ", \"time_min_over_reps\": ");
+        bench_stats_json(o, &vf);
+        free(vf.x);
+        free(mn);
         fprintf(o, ", \"codes\": {\"-2\": %ld, \"-1\": %ld, \"0\": %ld, \"1\": %ld, \"2\": %ld},"
                 " \"mean_iters\": %.3f, \"max_iters\": %d, \"max_grad_norm\": %.3e,"
                 " \"max_iter_cold\": %d, \"eps_grad\": %.3e}",
@@ -215,10 +223,18 @@ static void bench_replay(FILE *o, const tick_t *tk, int nt, int reps, qpd_t **qd
                          int *nq_dump, int dump_every) {
     bench_vec_t mpc_warm = { 0, 0, 0 }, mpc_cold = { 0, 0, 0 }, idqp = { 0, 0, 0 };
     bench_vec_t tick = { 0, 0, 0 }, tick_mpc = { 0, 0, 0 };
+    /* Per-tick minimum over the replays: every replay does the same work at a tick, so the
+     * minimum is that tick's time without OS interference (preemption, interrupts). */
+    bench_vec_t f_warm = { 0, 0, 0 }, f_id = { 0, 0, 0 }, f_tick = { 0, 0, 0 };
+    double *m_mpc = (double *)malloc((size_t)nt * sizeof(double));
+    double *m_id = (double *)malloc((size_t)nt * sizeof(double));
+    double *m_tick = (double *)malloc((size_t)nt * sizeof(double));
+    signed char *kind = (signed char *)calloc((size_t)nt, 1);
     long it_hist[32] = { 0 }, codes[5] = { 0, 0, 0, 0, 0 }, runs = 0, balance = 0;
     double tau_diff = 0.0;
     int pass, rep, k, i, nd = 0;
     *qdump = (qpd_t *)malloc((size_t)(nt / dump_every + 1) * sizeof(qpd_t));
+    for (k = 0; k < nt; k++) m_mpc[k] = m_id[k] = m_tick[k] = 1e300;
     bc_ctrl_cfg_default(&g_cfg);
     for (pass = 0; pass < 2; pass++) {
         g_marks = pass == 0;
@@ -235,20 +251,26 @@ static void bench_replay(FILE *o, const tick_t *tk, int nt, int reps, qpd_t **qd
                 bc_ctrl_step(&g_ctrl, &tk[k].in, &out);
                 t1 = bench_now_ns();
                 if (pass == 1) {
+                    if ((double)(t1 - t0) < m_tick[k]) m_tick[k] = (double)(t1 - t0);
                     bench_push(&tick, (double)(t1 - t0));
                     if (out.mpc_solved) bench_push(&tick_mpc, (double)(t1 - t0));
                     continue;
                 }
                 if (g_hit[R_MPC0] && g_hit[R_MPC1]) {
                     int cold = (g_ctrl.res.flags & BC_MPC_F_COLD) != 0u;
-                    bench_push(cold ? &mpc_cold : &mpc_warm, (double)(g_t[R_MPC1] - g_t[R_MPC0]));
+                    double dt = (double)(g_t[R_MPC1] - g_t[R_MPC0]);
+                    bench_push(cold ? &mpc_cold : &mpc_warm, dt);
+                    kind[k] = (signed char)(cold ? 2 : 1);
+                    if (dt < m_mpc[k]) m_mpc[k] = dt;
                     if (rep == 0 && !cold) {
                         it_hist[g_ctrl.res.iters < 31 ? g_ctrl.res.iters : 31]++;
                         codes[g_ctrl.res.code + 2]++;
                     }
                 }
                 if (g_hit[R_ID0] && g_hit[R_ID1]) {
-                    bench_push(&idqp, (double)(g_t[R_ID1] - g_t[R_ID0]));
+                    double dt = (double)(g_t[R_ID1] - g_t[R_ID0]);
+                    bench_push(&idqp, dt);
+                    if (dt < m_id[k]) m_id[k] = dt;
                     if (rep == 0 && k % dump_every == 0 && g_ctrl.qp.m > 0) qp_store(&g_ctrl.qp, &(*qdump)[nd++]);
                 }
                 if (rep == 0) {
@@ -264,6 +286,11 @@ static void bench_replay(FILE *o, const tick_t *tk, int nt, int reps, qpd_t **qd
     }
     g_marks = 0;
     *nq_dump = nd;
+    for (k = 0; k < nt; k++) {
+        if (kind[k] == 1) bench_push(&f_warm, m_mpc[k]);
+        if (m_id[k] < 1e300) bench_push(&f_id, m_id[k]);
+        bench_push(&f_tick, m_tick[k]);
+    }
     fprintf(o, "\"replay\": {\"ticks\": %d, \"runs\": %ld, \"reps\": %d, \"balance_ticks\": %ld,"
             " \"horizon\": %d, \"mpc_iters_tick\": %d, \"max_tau_diff_vs_recorded\": %.3e,"
             " \"mpc_warm\": ", nt, runs, reps, balance, g_cfg.mpc.horizon, g_cfg.mpc_iters_tick,
@@ -281,7 +308,15 @@ static void bench_replay(FILE *o, const tick_t *tk, int nt, int reps, qpd_t **qd
     bench_stats_json(o, &tick);
     fprintf(o, ", \"tick_with_mpc\": ");
     bench_stats_json(o, &tick_mpc);
-    fprintf(o, "}");
+    fprintf(o, ", \"min_over_reps\": {\"mpc_warm\": ");
+    bench_stats_json(o, &f_warm);
+    fprintf(o, ", \"idqp\": ");
+    bench_stats_json(o, &f_id);
+    fprintf(o, ", \"tick\": ");
+    bench_stats_json(o, &f_tick);
+    fprintf(o, "}}");
+    free(f_warm.x); free(f_id.x); free(f_tick.x);
+    free(m_mpc); free(m_id); free(m_tick); free(kind);
     free(mpc_warm.x); free(mpc_cold.x); free(idqp.x); free(tick.x); free(tick_mpc.x);
 }
 

@@ -22,7 +22,13 @@ typedef struct {
     long iter_calls;        /* calls with at least one iteration */
     double max_ns;
     double final_cp_max;    /* largest |capture point| (m) at the end of a run */
+    double med_ns, med_iter_ns; /* medians of the call time and of time / iterations */
 } agg_t;
+
+/* Per-call samples of one (solver, P): durations and durations per iteration (ns). */
+static bench_vec_t g_t, g_ti;
+/* All calls of one solver over every P (for the totals' medians). */
+static bench_vec_t g_all, g_all_i;
 
 static void run_one(bc_solver_t solver, int P, const double *st, int ns, int windows,
                     int max_iter, int max_iter_cold, int seed_form, int euler, agg_t *a) {
@@ -44,6 +50,7 @@ static void run_one(bc_solver_t solver, int P, const double *st, int ns, int win
         exit(2);
     }
     memset(a, 0, sizeof *a);
+    g_t.n = g_ti.n = 0;
     for (i = 0; i < ns; i++) {
         real_t s[BC_NS], vp[BC_NV] = { BC_R(0.0), BC_R(0.0) };
         int diverged = 0;
@@ -64,7 +71,12 @@ static void run_one(bc_solver_t solver, int P, const double *st, int ns, int win
             a->iters += r.iters;
             a->t_ns += (double)(t1 - t0);
             if ((double)(t1 - t0) > a->max_ns) a->max_ns = (double)(t1 - t0);
-            if (r.iters > 0) { a->t_iter_ns += (double)(t1 - t0); a->iter_calls++; }
+            bench_push(&g_t, (double)(t1 - t0));
+            if (r.iters > 0) {
+                a->t_iter_ns += (double)(t1 - t0);
+                a->iter_calls++;
+                bench_push(&g_ti, (double)(t1 - t0) / (double)r.iters);
+            }
             if (r.flags & BC_MPC_F_RELAXED) a->relaxed++;
             if (r.code == BC_MPC_DIVERGED) diverged = 1;
             bc_alip_predict(&prob.alip, s, r.v0, sn);
@@ -76,6 +88,12 @@ static void run_one(bc_solver_t solver, int P, const double *st, int ns, int win
         if (cp < 0) cp = -cp;
         if (cp > a->final_cp_max) a->final_cp_max = cp;
     }
+    for (i = 0; i < (int)g_t.n; i++) bench_push(&g_all, g_t.x[i]);
+    for (i = 0; i < (int)g_ti.n; i++) bench_push(&g_all_i, g_ti.x[i]);
+    qsort(g_t.x, g_t.n, sizeof *g_t.x, bench_cmp);
+    qsort(g_ti.x, g_ti.n, sizeof *g_ti.x, bench_cmp);
+    a->med_ns = bench_q(g_t.x, g_t.n, 0.5);
+    a->med_iter_ns = bench_q(g_ti.x, g_ti.n, 0.5);
 }
 
 static void agg_json(FILE *o, const agg_t *a) {
@@ -85,10 +103,10 @@ static void agg_json(FILE *o, const agg_t *a) {
     for (c = 0; c < 5; c++) fprintf(o, "%s\"%d\": %ld", c ? ", " : "", c - 2, a->codes[c]);
     fprintf(o, "}, \"mean_iters\": %.4f, \"mean_solve_us\": %.4f, \"max_solve_us\": %.4f,"
             " \"per_iter_us\": %.4f, \"runs_diverged\": %ld, \"relaxed\": %ld,"
-            " \"final_cp_max_m\": %.3e}",
+            " \"final_cp_max_m\": %.3e, \"median_solve_us\": %.4f, \"median_per_iter_us\": %.4f}",
             (double)a->iters / n, a->t_ns / n * 1e-3, a->max_ns * 1e-3,
             a->iters ? a->t_iter_ns / (double)a->iters * 1e-3 : 0.0, a->runs_diverged,
-            a->relaxed, a->final_cp_max);
+            a->relaxed, a->final_cp_max, a->med_ns * 1e-3, a->med_iter_ns * 1e-3);
 }
 
 int main(int argc, char **argv) {
@@ -159,6 +177,7 @@ int main(int argc, char **argv) {
     for (si = 0; si < 2; si++) {
         agg_t tot;
         memset(&tot, 0, sizeof tot);
+        g_all.n = g_all_i.n = 0;
         fprintf(o, "%s\"%s\": {\"per_P\": {", si ? ",\n" : "", names[si]);
         for (k = 0; k < np; k++) {
             agg_t a;
@@ -174,6 +193,10 @@ int main(int argc, char **argv) {
             if (a.max_ns > tot.max_ns) tot.max_ns = a.max_ns;
             if (a.final_cp_max > tot.final_cp_max) tot.final_cp_max = a.final_cp_max;
         }
+        qsort(g_all.x, g_all.n, sizeof *g_all.x, bench_cmp);
+        qsort(g_all_i.x, g_all_i.n, sizeof *g_all_i.x, bench_cmp);
+        tot.med_ns = bench_q(g_all.x, g_all.n, 0.5);
+        tot.med_iter_ns = bench_q(g_all_i.x, g_all_i.n, 0.5);
         fprintf(o, "}, \"total\": ");
         agg_json(o, &tot);
         fprintf(o, "}");

@@ -124,14 +124,20 @@ else
   deb=$(ls -1 "$vmdir"/linux-image-6.1.0-*-amd64_*_amd64.deb 2>/dev/null | sort -V | tail -n1 || true)
 fi
 if [ -z "$deb" ]; then
+  find_kpkg() {
+    local k
+    k=$(apt-cache depends linux-image-amd64 2>/dev/null |
+        sed -n 's/^ *Depends: *//p' | grep -E "$kpkg_re" | head -n1 || true)
+    [ -n "$k" ] || k=$(apt-cache search --names-only "$kpkg_re" 2>/dev/null |
+                       awk '{print $1}' | sort -V | tail -n1 || true)
+    echo "$k"
+  }
   kpkg=${VM_RUN_KERNEL_PKG:-}
-  if [ -z "$kpkg" ]; then
-    kpkg=$(apt-cache depends linux-image-amd64 2>/dev/null |
-           sed -n 's/^ *Depends: *//p' | grep -E "$kpkg_re" | head -n1 || true)
-  fi
-  if [ -z "$kpkg" ]; then
-    kpkg=$(apt-cache search --names-only "$kpkg_re" 2>/dev/null | awk '{print $1}' |
-           sort -V | tail -n1 || true)
+  [ -n "$kpkg" ] || kpkg=$(find_kpkg)
+  if [ -z "$kpkg" ] && [ "$(id -u)" = 0 ]; then
+    note "no kernel package in apt's lists; running apt-get update"
+    apt-get -o DPkg::Lock::Timeout=600 update -q >/dev/null 2>&1 || true
+    kpkg=$(find_kpkg)
   fi
   [ -n "$kpkg" ] || die "no linux-image-6.1.0-N-amd64 package known to apt (apt-get update?)"
   note "downloading $kpkg (once; cached in build/vm/)"
@@ -162,9 +168,9 @@ vmlinuz=$tree/boot/vmlinuz-$kver
 # Boot the uncompressed ELF through PVH (CONFIG_PVH=y in Debian's kernel): it skips the
 # BIOS real-mode setup and the xz decompression, which cost about 3.5 s under TCG.
 kernel=$vmlinuz
-if [ "${VM_RUN_PVH:-1}" = 1 ]; then
+if [ "${VM_RUN_PVH:-1}" = 1 ] && command -v xz >/dev/null; then
   if [ ! -s "$tree/vmlinux" ]; then
-    off=$(LC_ALL=C grep -abo $'\xfd7zXZ\x00' "$vmlinuz" | head -n1 | cut -d: -f1 || true)
+    off=$(LC_ALL=C grep -abo $'\xfd7zXZ' "$vmlinuz" | head -n1 | cut -d: -f1 || true)
     if [ -n "$off" ] && grep -q '^CONFIG_PVH=y' "$tree/boot/config-$kver" 2>/dev/null; then
       tail -c +"$((off + 1))" "$vmlinuz" | xz -dc --single-stream >"$tree/vmlinux.tmp" \
         2>/dev/null || true
@@ -200,8 +206,10 @@ if [ ! -f "$initrd" ] || [ "$initrd" -ot "$here/init.sh" ] || [ "$initrd" -ot "$
       rm -rf "$st"; die "module $m not found in $mdir"
     fi
     case $src in
-      *.xz) xz -dc "$src" >"$st/modules/$m.ko" ;;
-      *.zst) zstd -qdc "$src" >"$st/modules/$m.ko" ;;
+      *.xz) command -v xz >/dev/null || die "xz is needed for $src (xz-utils)"
+            xz -dc "$src" >"$st/modules/$m.ko" ;;
+      *.zst) command -v zstd >/dev/null || die "zstd is needed for $src"
+             zstd -qdc "$src" >"$st/modules/$m.ko" ;;
       *.gz) gzip -dc "$src" >"$st/modules/$m.ko" ;;
       *) cp "$src" "$st/modules/$m.ko" ;;
     esac

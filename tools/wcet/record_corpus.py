@@ -13,7 +13,8 @@ loop), i.e. exactly what the Cortex-M images compute, in double precision.
 
 Outputs (into --out):
   corpus.h     the inputs as a generated C header (real_t literals), for the replay image
-  corpus.json  the labels (scenario, window, time per tick) and the host double torques
+  corpus.json  the labels (scenario, window, time per tick), the host double torques and,
+               for reference, those of the host float build
 
 Deterministic: fixed seeds; the push impulses come from a deterministic ladder search
 (the largest impulse on a 1 N s grid from which the closed loop still recovers).
@@ -73,6 +74,7 @@ class Window:
     t0_s: float
     ticks: list[Tick]
     host_tau: list[list[float]] = field(default_factory=list)
+    host_tau_float: list[list[float]] = field(default_factory=list)
     host_iters: list[int] = field(default_factory=list)
     host_mode: list[int] = field(default_factory=list)
     host_mpc_flags: list[int] = field(default_factory=list)
@@ -133,12 +135,15 @@ def push_limit(sim: Sim, q_nom: np.ndarray, sign: int, t_push: float, j_max: int
 
 
 def replay_host(w: Window) -> None:
-    """Fresh host double controller over the window's inputs: the reference torques."""
-    c = Controller("double")
+    """Fresh host controllers over the window's inputs: the reference torques (double),
+    and those of the host float build (to tell precision from target effects)."""
+    c, cf = Controller("double"), Controller("float")
     for tk in w.ticks:
-        o = Controller.unpack(c.step(tk.seq, tk.t_us, np.array(tk.q), np.array(tk.qd),
-                                     tk.h_ref, tk.th_ref, bool(tk.enable)))
+        args = (tk.seq, tk.t_us, np.array(tk.q), np.array(tk.qd), tk.h_ref, tk.th_ref,
+                bool(tk.enable))
+        o = Controller.unpack(c.step(*args))
         w.host_tau.append([float(x) for x in o["tau"]])
+        w.host_tau_float.append([float(x) for x in Controller.unpack(cf.step(*args))["tau"]])
         w.host_iters.append(o["mpc_iters"])
         w.host_mode.append(o["mode"])
         w.host_mpc_flags.append(o["mpc_flags"])
@@ -239,15 +244,16 @@ def write_header(windows: list[Window], path: Path) -> None:
 
 
 def write_json(windows: list[Window], meta: dict, path: Path) -> None:
-    labels, tau, iters, wins = [], [], [], []
+    labels, tau, tau_f, iters, wins = [], [], [], [], []
     for i, w in enumerate(windows):
         wins.append(dict(scenario=w.scenario, t0_s=w.t0_s, n=len(w.ticks)))
         for k, t in enumerate(w.ticks):
             labels.append(dict(scenario=w.scenario, window=i, t_s=round(t.t_us * 1e-6, 6)))
             tau.append(w.host_tau[k])
+            tau_f.append(w.host_tau_float[k])
             iters.append(w.host_iters[k])
     path.write_text(json.dumps(dict(windows=wins, labels=labels, host_tau=tau,
-                                    host_iters=iters, meta=meta), indent=None))
+                                    host_tau_float=tau_f, host_iters=iters, meta=meta)))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,76 @@
+# HIL bench (SPEC 8): the firmware host executable and the lock-step HIL runs.
+#
+#   build/host/bc_fw           firmware host build, double (a copy of build/host/double/bc_fw)
+#   build/host/float/bc_fw     the same in float32
+#   make hil-lcm               HVT in lock-step over LCM, inside tools/netns_run.sh; prints
+#                              the run JSON (HIL_DURATION s, default the scenario's 30 s)
+#   make hil-can               HVT in lock-step over SocketCAN vcan0, inside tools/vm/vm_run.sh
+#                              (a QEMU VM on machines without CAN); prints the run JSON
+#   make test-hil              tests/py/test_hil.py (starts both runners itself)
+#
+# The core is compiled with the strict flags and no feature macros (it includes no OS
+# header); the app, the Linux HAL and the lcm-gen C code get POSIX/Linux interfaces.
+
+# mk/*.mk are read in name order, so wire.mk's LCMGEN_* are not defined yet when the rules
+# below are expanded: the same paths, spelled here (wire.mk owns the generation rule).
+FW_LCMGEN_DIR   := $(BUILD)/lcmgen/c
+FW_LCMGEN_STAMP := $(BUILD)/lcmgen/.stamp
+FW_LCMGEN_SRCS  := $(patsubst lcm/tpm/%.lcm,$(FW_LCMGEN_DIR)/tpm_%.c,$(sort $(wildcard lcm/tpm/*.lcm)))
+FW_APP_SRCS := $(wildcard firmware/app/*.c) $(wildcard firmware/hal/linux/*.c)
+FW_APP_HDRS := $(wildcard firmware/app/*.h) $(wildcard firmware/hal/linux/*.h)
+FW_APP_DEFS := -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE
+FW_APP_INC   = $(CORE_INC) -Ifirmware/app -Ifirmware/hal/linux -I$(FW_LCMGEN_DIR)
+FW_LCMGEN_CFLAGS := -std=c99 -O2 -Wall -Werror
+FW_OBJ      := $(BUILD)/fw
+
+define FW_PREC_RULES
+$(FW_OBJ)/$1/core/%.o: firmware/core/%.c $(CORE_HDRS)
+	@mkdir -p $$(@D)
+	$$(CC) $$(CSTD) $$(OPT) -c $$(PREC_$1) $$(BC_DEFS) $$(CORE_INC) $$< -o $$@
+$(FW_OBJ)/$1/msg/%.o: firmware/msg/%.c $(CORE_HDRS)
+	@mkdir -p $$(@D)
+	$$(CC) $$(CSTD) $$(OPT) -c $$(PREC_$1) $$(BC_DEFS) $$(CORE_INC) $$< -o $$@
+$(FW_OBJ)/$1/app/%.o: firmware/app/%.c $(CORE_HDRS) $(FW_APP_HDRS) $(FW_LCMGEN_STAMP)
+	@mkdir -p $$(@D)
+	$$(CC) $$(CSTD) $$(OPT) $$(FW_APP_DEFS) -c $$(PREC_$1) $$(BC_DEFS) $$(FW_APP_INC) $$< -o $$@
+$(FW_OBJ)/$1/hal/%.o: firmware/hal/linux/%.c $(CORE_HDRS) $(FW_APP_HDRS)
+	@mkdir -p $$(@D)
+	$$(CC) $$(CSTD) $$(OPT) $$(FW_APP_DEFS) -c $$(PREC_$1) $$(BC_DEFS) $$(FW_APP_INC) $$< -o $$@
+$(FW_OBJ)/$1/lcmgen/%.o: $(FW_LCMGEN_DIR)/%.c $(FW_LCMGEN_STAMP)
+	@mkdir -p $$(@D)
+	$$(CC) $$(FW_LCMGEN_CFLAGS) $$(FW_APP_DEFS) -I$(FW_LCMGEN_DIR) -c $$< -o $$@
+FW_OBJS_$1 := $$(patsubst firmware/core/%.c,$(FW_OBJ)/$1/core/%.o,$$(filter firmware/core/%,$(CORE_SRCS))) \
+  $$(patsubst firmware/msg/%.c,$(FW_OBJ)/$1/msg/%.o,$$(filter firmware/msg/%,$(CORE_SRCS))) \
+  $$(patsubst firmware/app/%.c,$(FW_OBJ)/$1/app/%.o,$$(filter firmware/app/%,$(FW_APP_SRCS))) \
+  $$(patsubst firmware/hal/linux/%.c,$(FW_OBJ)/$1/hal/%.o,$$(filter firmware/hal/linux/%,$(FW_APP_SRCS))) \
+  $$(patsubst $(FW_LCMGEN_DIR)/%.c,$(FW_OBJ)/$1/lcmgen/%.o,$(FW_LCMGEN_SRCS))
+$(BUILD)/host/$1/bc_fw: $$(FW_OBJS_$1) | $(SETUP_STAMP)
+	@mkdir -p $$(@D)
+	$$(CC) $$(FW_OBJS_$1) -o $$@ $$(LCM_LIBS) -lm
+endef
+$(foreach p,double float,$(eval $(call FW_PREC_RULES,$p)))
+
+$(BUILD)/host/bc_fw: $(BUILD)/host/double/bc_fw
+	cp $< $@
+
+.PHONY: bc_fw hil-lcm hil-can test-hil
+bc_fw: $(BUILD)/host/bc_fw $(BUILD)/host/float/bc_fw
+
+# Duration of the make targets' HVT runs (s); empty = the scenario's 30 s. `make test`
+# runs tests/py/test_hil.py, whose runs are shorter (stated there).
+HIL_DURATION ?=
+HIL_OUT      ?= $(BUILD)/hil
+hil_dur = $(if $(HIL_DURATION),--duration $(HIL_DURATION))
+
+hil-lcm: setup bc_fw core
+	tools/netns_run.sh $(PY) -m sim_bridge hil tests/scenarios/hvt.toml --transport lcm \
+	  --mode lockstep $(hil_dur) --out $(HIL_OUT)/lcm
+
+hil-can: setup bc_fw core
+	tools/vm/vm_run.sh --timeout 1800 $(PY) -m sim_bridge hil tests/scenarios/hvt.toml \
+	  --transport can --mode lockstep $(hil_dur) --out $(HIL_OUT)/can
+
+test-hil: setup bc_fw core
+	$(PY) -m pytest -q tests/py/test_hil.py
+
+TEST_TARGETS += test-hil

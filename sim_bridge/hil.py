@@ -1,0 +1,357 @@
+"""HIL bench (SPEC 8): the MuJoCo host plays the robot for the firmware host process.
+
+    python -m sim_bridge hil SCENARIO.toml --transport lcm|can [--mode lockstep|realtime]
+        [--firmware PATH | --attach] [--out DIR] [--duration S] [--run-index I]
+        [--timeout-ms MS] [--motor-timeout-ms MS] [fault options]
+
+- LCM: publishes tpm.joint_state_t (seq, utime) and tpm.reference_t, receives
+  tpm.joint_command_t and tpm.controller_status_t (sim_bridge.hil_lcm).
+- CAN: emulates the three MIT motor drivers on SocketCAN (sim_bridge.hil_can): replies
+  (quantised with the DBC ranges through cantools) to every command, zero torque when
+  commands stop for longer than the driver timeout.
+- Lock-step: each 1 ms step sends the state and waits for the command with the matching
+  seq (or, on CAN, the three motor commands); a wait longer than --timeout-ms is counted,
+  and the motors then hold the last torque until their own timeout, then go to zero.
+- Real-time: the bench steps on the wall clock (absolute 1 ms deadlines) and the firmware
+  runs its own 1 kHz loop; the bench reports round-trip latency percentiles, tick jitter,
+  deadline misses and stale-command holds; the firmware's JSON (counters, its deadline
+  misses) is added under "hil" -> "firmware".
+
+The run goes through `sim_bridge.runner.run_scenario`, so the JSON, run.npz and plots are
+those of `python -m sim_bridge run`, plus a "hil" section. The last stdout line is the JSON.
+
+Fault injection (applied to what the bench sends; seeded by --fault-seed):
+    --drop RATE  --duplicate RATE  --reorder RATE  --bitflip RATE   per message / frame
+    --delay-ms MS  --jitter-ms MS     extra send delay (real-time mode; + U(0, jitter))
+    --freeze-sensor-at S              joint readings stuck from t = S on (stuck sensor)
+    --kill-firmware-at S              SIGKILL the firmware process at t = S
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .transport import ControllerSettings, StepInput
+
+REPO = Path(__file__).resolve().parent.parent
+DEFAULT_FIRMWARE = REPO / "build" / "host" / "bc_fw"
+LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+
+
+@dataclass
+class Faults:
+    """Transport-level fault injection (rates are per message or frame)."""
+    drop: float = 0.0
+    duplicate: float = 0.0
+    reorder: float = 0.0
+    bitflip: float = 0.0
+    delay_ms: float = 0.0
+    jitter_ms: float = 0.0
+    freeze_sensor_at: float | None = None
+    kill_firmware_at: float | None = None
+    seed: int = 0
+
+    def any(self) -> bool:
+        return bool(self.drop or self.duplicate or self.reorder or self.bitflip
+                    or self.delay_ms or self.jitter_ms or self.freeze_sensor_at is not None
+                    or self.kill_firmware_at is not None)
+
+
+@dataclass
+class HilOptions:
+    mode: str = "lockstep"                 # "lockstep" or "realtime"
+    firmware: Path | None = None           # None: build/host/bc_fw (or float/bc_fw)
+    attach: bool = False                   # use a firmware that is already running
+    lcm_url: str = LCM_URL
+    channel_prefix: str = "TPM_"
+    can_if: str = "vcan0"
+    timeout_ms: float = 250.0              # lock-step wait for one command
+    motor_timeout_ms: float = 20.0         # drivers hold the last torque this long, then 0
+    start_timeout_s: float = 20.0          # firmware start-up (the VM is slow)
+    faults: Faults = field(default_factory=Faults)
+
+
+def firmware_path(opts: HilOptions, settings: ControllerSettings) -> Path:
+    if opts.firmware is not None:
+        return Path(opts.firmware)
+    if settings.precision == "float":
+        return REPO / "build" / "host" / "float" / "bc_fw"
+    return DEFAULT_FIRMWARE
+
+
+class FirmwareProcess:
+    """The bc_fw child process: started with the run's settings, stopped with SIGTERM (its
+    JSON summary is then its last stdout line), or killed (fault injection)."""
+
+    def __init__(self, args: list[str]):
+        self.args = args
+        self.proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True)
+        self.ready = threading.Event()
+        self.stderr_lines: list[str] = []
+        self._t = threading.Thread(target=self._read_stderr, daemon=True)
+        self._t.start()
+        self.summary: dict[str, Any] | None = None
+        self.killed = False
+
+    def _read_stderr(self) -> None:
+        assert self.proc.stderr is not None
+        for line in self.proc.stderr:
+            self.stderr_lines.append(line.rstrip("\n"))
+            if "bc_fw: ready" in line:
+                self.ready.set()
+        self.ready.set()  # also on exit, so a waiter does not hang
+
+    def wait_ready(self, timeout_s: float) -> None:
+        if not self.ready.wait(timeout_s) or self.proc.poll() is not None:
+            raise RuntimeError(f"firmware did not start: {' '.join(self.args)}\n"
+                               + "\n".join(self.stderr_lines[-20:]))
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def kill(self) -> None:
+        """SIGKILL: no exit frames, no summary (a crashed firmware)."""
+        if self.alive():
+            self.proc.kill()
+        self.killed = True
+        self.proc.wait()
+
+    def stop(self, timeout_s: float = 10.0) -> dict[str, Any] | None:
+        if self.alive():
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            out, _ = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, _ = self.proc.communicate()
+        for line in reversed((out or "").splitlines()):
+            if line.startswith("{"):
+                try:
+                    self.summary = json.loads(line)
+                except json.JSONDecodeError:
+                    pass
+                break
+        return self.summary
+
+
+def firmware_args(exe: Path, transport: str, opts: HilOptions,
+                  settings: ControllerSettings) -> list[str]:
+    a = [str(exe), "--transport", transport, "--mode", opts.mode,
+         "--solver", settings.solver, "--horizon", str(settings.horizon),
+         "--mpc-period", str(settings.mpc_period_ticks), "--idle-exit-s", "120"]
+    if transport == "lcm":
+        a += ["--lcm-url", opts.lcm_url, "--channel-prefix", opts.channel_prefix]
+    else:
+        a += ["--can-if", opts.can_if]
+    return a
+
+
+class MotorHold:
+    """What a motor driver applies: the last command, for at most `timeout_ms`, then zero
+    (lock-step counts time in 1 ms steps, real-time on the wall clock)."""
+
+    def __init__(self, timeout_ms: float):
+        self.timeout_ms = timeout_ms
+        self.tau = np.zeros(3)
+        self.last_ms: float | None = None
+        self.holds = 0           # ticks that used a held (not fresh) command
+        self.zero_ticks = 0      # ticks at zero torque because of the timeout
+
+    def fresh(self, tau: np.ndarray, now_ms: float) -> np.ndarray:
+        self.tau = np.array(tau, dtype=float)
+        self.last_ms = now_ms
+        return self.tau.copy()
+
+    def stale(self, now_ms: float) -> np.ndarray:
+        if self.last_ms is None or now_ms - self.last_ms > self.timeout_ms:
+            self.zero_ticks += 1
+            return np.zeros(3)
+        self.holds += 1
+        return self.tau.copy()
+
+
+class FaultInjector:
+    """Per-message faults on the bench's outgoing stream. `send(items)` takes the encoded
+    payloads of one tick and returns what goes on the wire now (after drop, duplicate,
+    reorder, bit flips and delay)."""
+
+    def __init__(self, f: Faults):
+        self.f = f
+        self.rng = np.random.default_rng(f.seed)
+        self.held: list[Any] = []          # reorder: held back until after the next one
+        self.delayed: list[tuple[float, int, Any]] = []
+        self.n = dict(dropped=0, duplicated=0, reordered=0, bitflipped=0, delayed=0)
+        self._k = 0
+
+    def flip(self, data: bytes) -> bytes:
+        b = bytearray(data)
+        if b:
+            i = int(self.rng.integers(0, len(b) * 8))
+            b[i // 8] ^= 1 << (i % 8)
+        return bytes(b)
+
+    def process(self, item: Any, now_s: float, flip=None) -> list[Any]:
+        f = self.f
+        out: list[Any] = []
+        if f.drop and self.rng.random() < f.drop:
+            self.n["dropped"] += 1
+            return self._release(now_s)
+        if f.bitflip and flip is not None and self.rng.random() < f.bitflip:
+            item = flip(item)
+            self.n["bitflipped"] += 1
+        items = [item]
+        if f.duplicate and self.rng.random() < f.duplicate:
+            items.append(item)
+            self.n["duplicated"] += 1
+        if f.reorder and self.rng.random() < f.reorder and not self.held:
+            self.held = items
+            self.n["reordered"] += 1
+            return self._release(now_s)
+        items += self.held
+        self.held = []
+        for it in items:
+            d = f.delay_ms + (self.rng.uniform(0, f.jitter_ms) if f.jitter_ms else 0.0)
+            if d > 0:
+                self._k += 1
+                self.delayed.append((now_s + d * 1e-3, self._k, it))
+                self.n["delayed"] += 1
+            else:
+                out.append(it)
+        return self._release(now_s) + out
+
+    def _release(self, now_s: float) -> list[Any]:
+        if not self.delayed:
+            return []
+        due = sorted(x for x in self.delayed if x[0] <= now_s)
+        self.delayed = [x for x in self.delayed if x[0] > now_s]
+        return [x[2] for x in due]
+
+
+def percentiles(x: list[float] | np.ndarray) -> dict[str, float | None]:
+    a = np.asarray(x, dtype=float)
+    if a.size == 0:
+        return {"n": 0, "p50": None, "p90": None, "p99": None, "p999": None, "max": None}
+    return {"n": int(a.size), "p50": float(np.percentile(a, 50)),
+            "p90": float(np.percentile(a, 90)), "p99": float(np.percentile(a, 99)),
+            "p999": float(np.percentile(a, 99.9)), "max": float(a.max())}
+
+
+class WallClock:
+    """Absolute 1 ms deadlines for the bench side of a real-time run."""
+
+    def __init__(self, period_s: float = 1e-3):
+        self.period = period_s
+        self.t0: float | None = None
+        self.k = 0
+        self.misses = 0
+        self.late_us: list[float] = []
+
+    def wait(self) -> None:
+        now = time.perf_counter()
+        if self.t0 is None:
+            self.t0 = now
+        deadline = self.t0 + self.k * self.period
+        if now < deadline:
+            # sleep most of the way, spin the last 0.2 ms (Python's sleep is coarse)
+            if deadline - now > 3e-4:
+                time.sleep(deadline - now - 2e-4)
+            while time.perf_counter() < deadline:
+                pass
+            now = time.perf_counter()
+        late = now - deadline
+        self.late_us.append(late * 1e6)
+        if late > self.period:
+            self.misses += 1
+            if late > 50 * self.period:   # far behind: re-base instead of bursting
+                self.t0 = now - self.k * self.period
+        self.k += 1
+
+
+def make_transport(name: str, settings: ControllerSettings | None = None,
+                   opts: HilOptions | None = None):
+    """The "lcm" or "can" HIL transport (runner.make_transport calls this)."""
+    settings = settings or ControllerSettings()
+    opts = opts or HilOptions()
+    if name == "lcm":
+        from .hil_lcm import LcmTransport
+        return LcmTransport(settings, opts)
+    if name == "can":
+        from .hil_can import CanTransport
+        return CanTransport(settings, opts)
+    raise ValueError(f"unknown HIL transport {name!r} (lcm or can)")
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m sim_bridge hil", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("scenario", type=Path)
+    ap.add_argument("--transport", required=True, choices=("lcm", "can"))
+    ap.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
+    ap.add_argument("--firmware", type=Path, default=None,
+                    help="bc_fw executable (default build/host/bc_fw)")
+    ap.add_argument("--attach", action="store_true",
+                    help="use an already running bc_fw (one run per firmware start)")
+    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--duration", type=float, default=None, metavar="S")
+    ap.add_argument("--run-index", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=None)
+    ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--lcm-url", default=LCM_URL)
+    ap.add_argument("--can-if", default="vcan0")
+    ap.add_argument("--timeout-ms", type=float, default=250.0,
+                    help="lock-step: longest wait for one command")
+    ap.add_argument("--motor-timeout-ms", type=float, default=20.0)
+    ap.add_argument("--drop", type=float, default=0.0, metavar="RATE")
+    ap.add_argument("--duplicate", type=float, default=0.0, metavar="RATE")
+    ap.add_argument("--reorder", type=float, default=0.0, metavar="RATE")
+    ap.add_argument("--bitflip", type=float, default=0.0, metavar="RATE")
+    ap.add_argument("--delay-ms", type=float, default=0.0)
+    ap.add_argument("--jitter-ms", type=float, default=0.0)
+    ap.add_argument("--freeze-sensor-at", type=float, default=None, metavar="S")
+    ap.add_argument("--kill-firmware-at", type=float, default=None, metavar="S")
+    ap.add_argument("--fault-seed", type=int, default=0)
+    return ap
+
+
+def main(argv: list[str]) -> int:
+    a = _parser().parse_args(argv)
+    from .runner import json_dumps, load_scenario, run_scenario
+    from .scenario import ScenarioError
+    for name in ("drop", "duplicate", "reorder", "bitflip"):
+        if not 0.0 <= getattr(a, name) <= 1.0:
+            print(f"sim_bridge hil: --{name} must be a rate in [0, 1]", file=sys.stderr)
+            return 2
+    try:
+        scn = load_scenario(a.scenario, a.duration)
+    except (ScenarioError, FileNotFoundError) as e:
+        print(f"sim_bridge hil: error: {e}", file=sys.stderr)
+        return 2
+    faults = Faults(drop=a.drop, duplicate=a.duplicate, reorder=a.reorder, bitflip=a.bitflip,
+                    delay_ms=a.delay_ms, jitter_ms=a.jitter_ms,
+                    freeze_sensor_at=a.freeze_sensor_at,
+                    kill_firmware_at=a.kill_firmware_at, seed=a.fault_seed)
+    opts = HilOptions(mode=a.mode, firmware=a.firmware, attach=a.attach, lcm_url=a.lcm_url,
+                      can_if=a.can_if, timeout_ms=a.timeout_ms,
+                      motor_timeout_ms=a.motor_timeout_ms, faults=faults)
+    tr = make_transport(a.transport, scn.controller, opts)
+    try:
+        result = run_scenario(scn, a.run_index, tr, a.out, plots=not a.no_plots, seed=a.seed)
+    finally:
+        tr.close()
+    result["hil"] = tr.report()
+    if a.out is not None:
+        (Path(a.out) / "run.json").write_text(json_dumps(result, indent=2) + "\n")
+    print(json_dumps(result))
+    return 0

@@ -1,0 +1,86 @@
+"""Quick check of the WCET pipeline (make wcet-quick): a 200-tick corpus replayed on the
+M4F float32 and M7 float64 images under QEMU with the instruction-count plugin.
+
+Checks that the pipeline runs and that the report's fields exist and are sane; it does
+not enforce the budgets (that is `make wcet` on the full corpus).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tools" / "wcet"))
+import qemu_insn  # noqa: E402
+
+REPORT = ROOT / "build" / "wcet-quick" / "report.json"
+CORPUS = ROOT / "build" / "wcet-quick" / "corpus.json"
+FIELDS = ("tick_max_insns", "tick_p99_insns", "mpc_max_insns", "idqp_max_insns",
+          "static_bound_insns", "stack_bytes", "ram_bytes", "text_bytes", "max_torque_diff_nm")
+
+pytestmark = pytest.mark.skipif(not qemu_insn.tools_available(),
+                                reason="qemu-system-arm / arm-none-eabi binutils missing")
+
+
+@pytest.fixture(scope="module")
+def report() -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    subprocess.run(["make", "-s", "wcet-quick"], cwd=ROOT, env=env, check=True,
+                   stdout=subprocess.DEVNULL)
+    return json.loads(REPORT.read_text())
+
+
+def test_report_fields(report: dict) -> None:
+    assert isinstance(report["pass"], bool)
+    assert report["pass"] == (not report["violations"])
+    assert set(report["targets"]) == {"m4f-f32", "m7-f64"}
+    corpus = json.loads(CORPUS.read_text())
+    assert report["corpus_ticks"] == len(corpus["labels"]) == 200
+    for name, t in report["targets"].items():
+        for f in FIELDS:
+            assert f in t, (name, f)
+        assert t["real_bytes"] == (4 if name == "m4f-f32" else 8)
+        assert t["ticks"] == 200
+
+
+def test_numbers_sane(report: dict) -> None:
+    for name, t in report["targets"].items():
+        # The tick contains the regions; the MPC dominates a tick that re-solves it.
+        assert 0 < t["est_max_insns"] < t["tick_max_insns"]
+        assert 0 < t["idqp_max_insns"] < t["tick_max_insns"]
+        assert 0 < t["mpc_max_insns"] < t["tick_max_insns"] < 5_000_000
+        assert t["tick_p99_insns"] <= t["tick_max_insns"]
+        r = t["regions"]["tick"]
+        assert r["mean"] <= r["p99"] <= r["max"]
+        assert r["worst"]["scenario"] and "t_s" in r["worst"]
+        # The static bound covers every measured tick; one iteration costs something.
+        b = t["bound"]
+        assert b["cap"] >= 1 and b["iter_max_insns"] > 0
+        assert t["static_bound_insns"] >= t["tick_max_insns"]
+        assert t["mpc_every_balance_tick"] and t["balance_ticks"] > 0
+        # Stack: the static call-graph depth and the painted mark are close and bounded.
+        assert 100 < t["stack_static_bytes"] < 8192
+        assert 100 < t["stack_measured_bytes"] < 8192
+        assert t["stack_bytes"] == max(t["stack_static_bytes"], t["stack_measured_bytes"])
+        assert t["stack"]["path"][0] == "bc_ctrl_step"
+        # The controller instance dominates the RAM; the code is a few KiB.
+        assert t["ctrl_state_bytes"] <= t["ram_bytes"] < 65536
+        assert 1024 < t["text_bytes"] < 262144
+        # Same inputs, same algorithm: the torques agree with the host builds.
+        assert t["max_torque_diff_same_prec_nm"] < (1e-2 if name == "m4f-f32" else 1e-6)
+        assert t["max_torque_diff_nm"] < 250.0
+    # float64 uses more controller state than float32.
+    assert (report["targets"]["m7-f64"]["ctrl_state_bytes"]
+            > report["targets"]["m4f-f32"]["ctrl_state_bytes"])
+
+
+def test_ticks_csv(report: dict) -> None:
+    for name in report["targets"]:
+        lines = (REPORT.parent / f"ticks_{name}.csv").read_text().splitlines()
+        assert len(lines) == 201 and lines[0].startswith("tick,scenario,window,t_s")
