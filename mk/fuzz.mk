@@ -23,16 +23,22 @@ $(FUZZ_DIR)/%/fuzz_step: tests/fuzz/fuzz_step.c $(CORE_SRCS) $(CORE_HDRS) | $(SE
 	  tests/fuzz/fuzz_step.c $(wildcard $(CORE_DIR)/*.c) -o $@ -lm
 
 test-fuzz: setup fuzz
-	@for p in double float; do \
+	@fail=""; for p in double float; do \
 	  mkdir -p $(FUZZ_DIR)/$$p/corpus; \
 	  echo "fuzz ($$p): $(FUZZ_TIME) s"; \
-	  UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
-	  $(FUZZ_DIR)/$$p/fuzz_step $(FUZZ_RUN) -max_total_time=$(FUZZ_TIME) \
-	    -artifact_prefix=$(FUZZ_DIR)/$$p/ $(FUZZ_DIR)/$$p/corpus \
-	    > $(FUZZ_DIR)/$$p/log.txt 2>&1 \
-	    || { tail -n 60 $(FUZZ_DIR)/$$p/log.txt; echo "test-fuzz: $$p FAILED" >&2; exit 1; }; \
-	  grep -E "^stat::number_of_executed_units|^#[0-9]+.*DONE" $(FUZZ_DIR)/$$p/log.txt | tail -n 2; \
-	done
+	  if UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
+	     $(FUZZ_DIR)/$$p/fuzz_step $(FUZZ_RUN) -max_total_time=$(FUZZ_TIME) \
+	       -artifact_prefix=$(FUZZ_DIR)/$$p/ $(FUZZ_DIR)/$$p/corpus tests/fuzz/seeds \
+	       > $(FUZZ_DIR)/$$p/log.txt 2>&1; then \
+	    grep -E "DONE" $(FUZZ_DIR)/$$p/log.txt | tail -n 1; \
+	  else \
+	    grep -E "runtime error|ERROR|SUMMARY|Base64|Test unit written" $(FUZZ_DIR)/$$p/log.txt \
+	      | head -n 12; \
+	    fail="$$fail $$p"; \
+	  fi; \
+	done; \
+	if [ -n "$$fail" ]; then echo "test-fuzz: FAILED:$$fail (logs in $(FUZZ_DIR)/<prec>/log.txt)" >&2; \
+	  exit 1; fi
 	@echo "test-fuzz: no crash in either precision"
 
 TEST_TARGETS += test-fuzz

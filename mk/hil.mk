@@ -74,3 +74,6 @@ test-hil: setup bc_fw core
 	$(PY) -m pytest -q tests/py/test_hil.py
 
 TEST_TARGETS += test-hil
+
+# tests/py/test_hil.py is also collected by test-py: it needs the firmware there too.
+test-py: bc_fw

@@ -42,7 +42,7 @@ wcet_board_objs = $(patsubst %.c,$(WCET_OBJ)/$1/%.o,$(WCET_BOARD_SRCS))
 # Replay image of corpus $1 for target $2.
 define WCET_IMAGE_RULES
 $(BUILD)/$1/$2/wcet_main.o: firmware/board/wcet_main.c $(BUILD)/$1/corpus.h $(CORE_HDRS) \
-    | cross-toolchain
+    $(wildcard firmware/board/*.h firmware/hal/cortexm/*.h) | cross-toolchain
 	@mkdir -p $$(@D)
 	$$(ARM_CC) $$(CROSS_CFLAGS) $$(call cross_flags,$2) -DBC_WCET_MARKS $$(CROSS_INC_ALL) \
 	  -I$(BUILD)/$1 -c $$< -o $$@
@@ -56,7 +56,7 @@ endef
 # The report is written whatever the budgets say; `make wcet` then enforces them.
 define WCET_CORPUS_RULES
 $(BUILD)/$1/corpus.h: tools/wcet/record_corpus.py models/tpm.xml sim_bridge/core.py \
-    $(BUILD)/host/double/libbc.so | setup
+    $(BUILD)/host/double/libbc.so $(BUILD)/host/float/libbc.so | setup
 	@mkdir -p $$(@D)
 	$(PY) tools/wcet/record_corpus.py --out $$(@D) $2
 $(BUILD)/$1/corpus.json: $(BUILD)/$1/corpus.h
@@ -66,7 +66,8 @@ $(BUILD)/$1/report.json: $(foreach t,$(WCET_TARGETS),$(BUILD)/$1/$t/wcet.elf) \
     $(foreach t,$(WCET_TARGETS),$(CROSS)/$t/libbc.a) | setup
 	$(PY) tools/wcet/wcet.py --corpus $(BUILD)/$1 --plugin $(QEMU_PLUGIN) \
 	  --budgets $(WCET_BUDGETS) --timeout $(WCET_QEMU_TIMEOUT) --no-enforce --quiet \
-	  $(foreach t,$(WCET_TARGETS),--target $t:$(WCET_MACHINE_$t):$(BUILD)/$1/$t/wcet.elf:$(WCET_OBJ)/$t:$(CROSS)/$t/obj) \
+	  $(foreach t,$(WCET_TARGETS),--target \
+	    $t:$(WCET_MACHINE_$t):$(BUILD)/$1/$t/wcet.elf:$(WCET_OBJ)/$t:$(CROSS)/$t/obj) \
 	  --out $$@
 endef
 $(eval $(call WCET_CORPUS_RULES,wcet,))
@@ -81,9 +82,5 @@ wcet-quick: $(BUILD)/wcet-quick/report.json
 
 test-wcet-quick: wcet-quick setup
 	$(PY) -m pytest -q tests/py/test_wcet.py
-
-# The pytest of tests/py runs make itself; building first keeps a parallel `make test`
-# from building the same images twice at once.
-test-py: wcet-quick
 
 TEST_TARGETS += test-wcet-quick

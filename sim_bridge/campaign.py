@@ -91,8 +91,10 @@ def run_campaign(scn: Scenario, runs: int, executor: cf.Executor, *, transport: 
                             save_runs) for i in range(first, first + runs)]
     results = []
     fails = 0
+    tty = sys.stderr.isatty()
     with tqdm(total=runs, file=sys.stderr, disable=not progress, unit="run",
-              desc=scn.name or scn.kind, dynamic_ncols=True) as bar:
+              desc=scn.name or scn.kind, dynamic_ncols=True,
+              mininterval=0.1 if tty else 10.0) as bar:          # a log: fewer updates
         for f in cf.as_completed(futs):
             r = f.result()
             results.append(r)

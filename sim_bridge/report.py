@@ -48,7 +48,35 @@ def _f(x: Any, scale: float = 1.0, digits: int = 2) -> str:
     return "-" if x is None else f"{x * scale:.{digits}f}"
 
 
+def failure_reasons(r: dict[str, Any]) -> list[str]:
+    """Why a run is not clean, in words (empty for a clean run)."""
+    from .core import FAULT_BITS
+
+    out = []
+    if r.get("faults"):
+        names = [n for b, n in FAULT_BITS.items() if r["faults"] & b]
+        out.append(f"fault 0x{r['faults']:02x} ({', '.join(names)})")
+    if r.get("joint_limit_hits"):
+        out.append(f"joint limit {r['joint_limit_hits']} ticks")
+    if r.get("torque_over_limit"):
+        out.append(f"torque over limit {r['torque_over_limit']} ticks")
+    fv = r.get("foot_violations") or {}
+    if fv.get("tipped") or fv.get("slipped"):
+        out.append(f"foot: tipped {fv.get('tipped', 0)}, slipped {fv.get('slipped', 0)}")
+    if r.get("branch_flip"):
+        out.append("branch flip")
+    if r.get("settle_time_s") is None:
+        out.append("never settled")
+    return out
+
+
 def _extra(r: dict[str, Any]) -> str:
+    why = "; ".join(failure_reasons(r)) if not r.get("success") else ""
+    more = _extra_kind(r)
+    return "; ".join(x for x in (why, more) if x)
+
+
+def _extra_kind(r: dict[str, Any]) -> str:
     if r.get("kind") == "hvt":
         steps = [s for s in r.get("steps", []) if s.get("h_from_m") is not None]
         return "; ".join(f"{s['h_from_m']:.2f}->{s['h_to_m']:.2f} m: overshoot "
@@ -81,10 +109,14 @@ def rows(results: dict[str, dict[str, Any]]) -> list[tuple[str, ...]]:
 
 
 def text_table(rs: list[tuple[str, ...]]) -> str:
-    w = [max(len(c), *(len(r[i]) for r in rs)) for i, c in enumerate(COLUMNS)]
+    """The table without its notes column; the notes follow it, one line per scenario."""
+    cols = COLUMNS[:-1]
+    w = [max(len(c), *(len(r[i]) for r in rs)) for i, c in enumerate(cols)]
     fmt = "  ".join(f"{{:<{n}}}" for n in w)
-    return "\n".join([fmt.format(*COLUMNS), fmt.format(*("-" * n for n in w))]
-                     + [fmt.format(*r) for r in rs])
+    lines = [fmt.format(*cols), fmt.format(*("-" * n for n in w))]
+    lines += [fmt.format(*r[:-1]) for r in rs]
+    lines += [f"{r[0]}: {r[-1]}" for r in rs if r[-1]]
+    return "\n".join(x.rstrip() for x in lines)
 
 
 def markdown(results: dict[str, dict[str, Any]], wall_s: float) -> str:
@@ -93,8 +125,9 @@ def markdown(results: dict[str, dict[str, Any]], wall_s: float) -> str:
              f"RIST, HVT and EDT (tests/scenarios/), run 0 of each, firmware core in the loop "
              f"(in-process transport), 1 kHz control, MuJoCo timestep 1 ms. "
              f"Generated {_dt.datetime.now().isoformat(timespec='seconds')} in {wall_s:.0f} s.",
-             "", "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
-    lines += ["| " + " | ".join(c.replace("|", "/") for c in r) + " |" for r in rs]
+             "", "| " + " | ".join(c.replace("|", "\\|") for c in COLUMNS) + " |",
+             "|" + "---|" * len(COLUMNS)]
+    lines += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rs]
     lines += ["", "Pass criteria: SPEC section 9 (settled: |x_c| < 5 mm, |h - h_ref| < 5 mm, "
               "torso error < 0.01 rad; no joint limit, torque limit, foot violation, branch "
               "flip or fault). Step time is the whole controller tick measured on the host.",

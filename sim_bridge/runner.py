@@ -6,8 +6,11 @@ the plant over [t_k, t_k + 1 ms]; the Recorder keeps the row (run.npz, see sim_b
 and sim_bridge.metrics turns the rows into the run JSON.
 
     scn = scenario.load("tests/scenarios/rist.toml")
-    with make_transport("inproc", scn.controller) as tr:   # or tr = ...; tr.close()
+    tr = make_transport("inproc", scn.controller)
+    try:
         result = run_scenario(scn, 0, tr, Path("out"))
+    finally:
+        tr.close()
 
 Transports are anything with the `sim_bridge.transport.Transport` interface; "inproc" is
 the C core through ctypes, "lcm" and "can" come from `sim_bridge.hil` (imported lazily).
@@ -60,11 +63,6 @@ def load_scenario(path: str | Path, duration_s: float | None = None) -> Scenario
     except ScenarioError as e:
         extra = f" (with --duration {duration_s:g})" if duration_s is not None else ""
         raise ScenarioError(f"{path.name}{extra}: {e}") from None
-
-
-def with_pushes(scn: Scenario, pushes: tuple) -> Scenario:
-    """The scenario with its [[push]] list replaced (scenario.Push entries)."""
-    return dataclasses.replace(scn, pushes=tuple(pushes))
 
 
 # ---------------------------------------------------------------- transports

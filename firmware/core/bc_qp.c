@@ -2,37 +2,54 @@
 #include "bc_la.h"
 
 /* Step directions for adding row p to the active set A (q rows):
- * with M = L^-1 N_A and w = L^-1 n_p: r = (M^T M)^-1 M^T w (dual step, q) and
- * z = L^-T (w - M r) (primal step, n). Returns BC_ERR_NOT_PD if N_A is degenerate. */
+ * with M = L^-1 N_A and w = L^-1 n_p: r = argmin ||M r - w|| (dual step, q) and
+ * z = L^-T (w - M r) (primal step, n). M is factored M = Q R by modified Gram-Schmidt,
+ * applied twice so Q stays orthogonal in float32 (the normal equations M^T M would
+ * square the conditioning). Returns BC_ERR_NOT_PD if N_A is degenerate. */
 static int directions(const bc_qp_t *qp, int p, real_t z[BC_QP_NMAX], real_t r[BC_QP_NMAX]) {
-    real_t M[BC_QP_NMAX][BC_QP_NMAX];   /* column j = L^-1 n_{A_j} */
-    real_t S[BC_QP_NMAX * BC_QP_NMAX], w[BC_QP_NMAX], col[BC_QP_NMAX];
-    int n = qp->n, q = qp->n_active, i, j, k;
+    real_t Q[BC_QP_NMAX][BC_QP_NMAX];   /* column j: orthonormal basis of L^-1 N_A */
+    real_t R[BC_QP_NMAX][BC_QP_NMAX];   /* upper triangular */
+    real_t w[BC_QP_NMAX], col[BC_QP_NMAX], qtw[BC_QP_NMAX];
+    int n = qp->n, q = qp->n_active, i, j, k, pass;
     for (i = 0; i < n; i++) w[i] = qp->C[p * n + i];
     bc_la_fwd(qp->L, n, w);
     for (j = 0; j < q; j++) {
+        real_t nrm0, nrm = BC_R(0.0);
         for (i = 0; i < n; i++) col[i] = qp->C[qp->active[j] * n + i];
         bc_la_fwd(qp->L, n, col);
-        for (i = 0; i < n; i++) M[i][j] = col[i];
-    }
-    for (j = 0; j < q; j++) {
-        for (k = 0; k < q; k++) {
-            real_t s = BC_R(0.0);
-            for (i = 0; i < n; i++) s += M[i][j] * M[i][k];
-            S[j * q + k] = s;
+        nrm0 = bc_sqrt(bc_la_dot(col, col, n));
+        for (k = 0; k < BC_QP_NMAX; k++) R[k][j] = BC_R(0.0);
+        for (pass = 0; pass < 2; pass++) {
+            for (k = 0; k < j; k++) {
+                real_t h = BC_R(0.0);
+                for (i = 0; i < n; i++) h += Q[i][k] * col[i];
+                for (i = 0; i < n; i++) col[i] -= h * Q[i][k];
+                R[k][j] += h;
+            }
         }
-        r[j] = BC_R(0.0);
-        for (i = 0; i < n; i++) r[j] += M[i][j] * w[i];
+        nrm = bc_sqrt(bc_la_dot(col, col, n));
+        if (!(nrm > BC_R(1e3) * BC_EPS * nrm0)) return BC_ERR_NOT_PD;
+        R[j][j] = nrm;
+        for (i = 0; i < n; i++) Q[i][j] = col[i] / nrm;
     }
-    if (q > 0) {
-        if (bc_la_chol(S, q) != BC_OK) return BC_ERR_NOT_PD;
-        bc_la_chol_solve(S, q, r);
+    /* qtw = Q^T w; z direction = w - Q qtw (twice for orthogonality) */
+    for (i = 0; i < n; i++) col[i] = w[i];
+    for (j = 0; j < q; j++) qtw[j] = BC_R(0.0);
+    for (pass = 0; pass < 2; pass++) {
+        for (j = 0; j < q; j++) {
+            real_t h = BC_R(0.0);
+            for (i = 0; i < n; i++) h += Q[i][j] * col[i];
+            for (i = 0; i < n; i++) col[i] -= h * Q[i][j];
+            qtw[j] += h;
+        }
     }
-    for (i = 0; i < n; i++) {
-        real_t s = w[i];
-        for (j = 0; j < q; j++) s -= M[i][j] * r[j];
-        z[i] = s;
+    /* r = R^-1 qtw (back substitution) */
+    for (j = q - 1; j >= 0; j--) {
+        real_t acc = qtw[j];
+        for (k = j + 1; k < q; k++) acc -= R[j][k] * r[k];
+        r[j] = acc / R[j][j];
     }
+    for (i = 0; i < n; i++) z[i] = col[i];
     bc_la_bwd(qp->L, n, z);
     return BC_OK;
 }
@@ -77,9 +94,18 @@ int bc_qp_solve(bc_qp_t *qp, int max_iter, real_t tol) {
             if (directions(qp, p, z, r) != BC_OK) return BC_ERR_INFEASIBLE;
             for (j = 0; j < qp->n_active; j++)
                 if (r[j] > BC_R(0.0) && u[j] / r[j] < t1) { t1 = u[j] / r[j]; l = j; }
+            /* zn = n_p^T z = |w_perp|^2 >= 0; compare with |w|^2 = n_p^T G^-1 n_p, so the
+             * test does not depend on the scale of G or of the row. */
             zn = bc_la_dot(z, &qp->C[p * n], n);
-            if (zn > BC_EPS * BC_R(1e3) * (BC_R(1.0) + bc_la_dot(&qp->C[p * n], &qp->C[p * n], n)))
-                t2 = -(bc_la_dot(&qp->C[p * n], qp->x, n) - qp->d[p]) / zn;
+            {
+                real_t wn[BC_QP_NMAX];
+                for (i = 0; i < n; i++) wn[i] = qp->C[p * n + i];
+                bc_la_fwd(qp->L, n, wn);
+                /* With n rows active, n_p is in their span: only a dual step is
+                 * possible, and the active set can never exceed n rows. */
+                if (qp->n_active < n && zn > BC_R(1e3) * BC_EPS * bc_la_dot(wn, wn, n))
+                    t2 = -(bc_la_dot(&qp->C[p * n], qp->x, n) - qp->d[p]) / zn;
+            }
             if (t1 >= BC_REAL_MAX && t2 >= BC_REAL_MAX) return BC_ERR_INFEASIBLE;
             t = bc_min(t1, t2);
             if (t2 < BC_REAL_MAX)

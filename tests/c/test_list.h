@@ -4,7 +4,7 @@
 #define BC_TEST_LIST_H
 #include "bc_test.h"
 
-#define BC_TEST_TABLES(X) X(types) X(la) X(mpc) X(msg)
+#define BC_TEST_TABLES(X) X(types) X(la) X(mpc) X(qp) X(ctrl) X(msg)
 
 #define BC_DECL_(m) extern const bc_test_case_t bc_tests_##m[]; extern const int bc_tests_##m##_count;
 BC_TEST_TABLES(BC_DECL_)

@@ -252,3 +252,23 @@ def test_checker_passes_the_core() -> None:
                         *map(str, dirs)], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
     assert r.stdout.count("worst static stack depth of bc_ctrl_step") == 2, r.stdout
+
+
+# ------------------------------------------------------------------ found by tests/fuzz
+
+@pytest.mark.parametrize("prec", PRECISIONS)
+def test_first_tick_at_odd_pose_does_not_crash(prec: str) -> None:
+    """An in-range input (shank horizontal, knee 1.5637 rad, hip 0, at rest), the first
+    tick after init. Found by tests/fuzz: bc_qp_solve added a 4th row to a full active
+    set (n = 3), writing qp->active[3] out of bounds, and the double build segfaulted.
+    Run in a child process, since that failure is a crash."""
+    code = ("from sim_bridge import core\n"
+            f"c = core.Controller({prec!r})\n"
+            "o = c.unpack(c.step(1, 1000, [0.0, 1.5636546090503896, 0.0], [0.0, 0.0, 0.0]))\n"
+            "assert o['mode'] == 3 and o['faults'] & 0x20, o\n"
+            "r = core.idqp([0.0, 1.5636546090503896, 0.0], [0.0, 0.0, 0.0], "
+            f"precision={prec!r})\n"
+            "print('ok', o['tau'], r['flags'])\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       cwd=REPO, timeout=60)
+    assert r.returncode == 0, f"child exited {r.returncode}: {r.stderr[-500:]}"

@@ -274,16 +274,10 @@ def test_qp_recorded_idqp_against_quadprog_proxsuite() -> None:
     assert active > 10
 
 
-FLOAT_QP_BUG = (
-    "float bc_qp_solve: on ID-QP-scaled problems (||G|| ~ 5e3, rows |n_p| ~ 45) the primal "
-    "step test zn > BC_EPS*1e3*(1 + |n_p|^2) is not scale-invariant (zn ~ |n_p|^2/||G|| = 0.17 "
-    "< 0.25), so feasible problems return BC_ERR_INFEASIBLE; and the dual steps solved "
-    "through the normal equations (M^T M) leave 2 % stationarity errors with err = 0")
-
-
-@pytest.mark.xfail(strict=True, reason=FLOAT_QP_BUG)
 def test_qp_recorded_idqp_float() -> None:
-    """The float core on the ID-QP's problems (built by the double library)."""
+    """The float core on the ID-QP's problems (built by the double library). Regression:
+    a primal-step test not invariant to the scale of G made feasible ID-QPs return
+    BC_ERR_INFEASIBLE in float, and normal-equation dual steps left 2 % errors."""
     bad = []
     probs = recorded_idqp_problems(30, seed=23)
     for i, (q, qd, r) in enumerate(probs):

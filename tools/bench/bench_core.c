@@ -53,7 +53,10 @@ static double *read_states(const char *path, int *n_out) {
     if (!f) { fprintf(stderr, "cannot open %s\n", path); exit(2); }
     while (fgets(line, sizeof line, f)) {
         if (line[0] == '#' || sscanf(line, "%lf %lf", &x, &l) != 2) continue;
-        if (n == cap) { cap = cap ? 2 * cap : 256; s = (double *)realloc(s, 2 * (size_t)cap * sizeof *s); }
+        if (n == cap) {
+            cap = cap ? 2 * cap : 256;
+            s = (double *)realloc(s, 2 * (size_t)cap * sizeof *s);
+        }
         s[2 * n] = x; s[2 * n + 1] = l; n++;
     }
     fclose(f);
@@ -61,7 +64,8 @@ static double *read_states(const char *path, int *n_out) {
     return s;
 }
 
-/* Lines: "R" starts a run; else seq t_us q0 q1 q2 qd0 qd1 qd2 h_ref th_ref enable tau0 tau1 tau2. */
+/* Lines: "R" starts a run; else
+ * seq t_us q0 q1 q2 qd0 qd1 qd2 h_ref th_ref enable tau0 tau1 tau2 (tau: recorded output). */
 static tick_t *read_inputs(const char *path, int *n_out) {
     FILE *f = fopen(path, "r");
     tick_t *t = NULL;
@@ -77,10 +81,16 @@ static tick_t *read_inputs(const char *path, int *n_out) {
         if (sscanf(line, "%lu %lu %lf %lf %lf %lf %lf %lf %lf %lf %d %lf %lf %lf", &seq, &tus,
                    &v[0], &v[1], &v[2], &v[3], &v[4], &v[5], &v[6], &v[7], &en, &v[8], &v[9],
                    &v[10]) != 14) continue;
-        if (n == cap) { cap = cap ? 2 * cap : 4096; t = (tick_t *)realloc(t, (size_t)cap * sizeof *t); }
+        if (n == cap) {
+            cap = cap ? 2 * cap : 4096;
+            t = (tick_t *)realloc(t, (size_t)cap * sizeof *t);
+        }
         memset(&t[n], 0, sizeof t[n]);
         t[n].in.seq = (uint32_t)seq; t[n].in.t_us = (uint32_t)tus;
-        for (i = 0; i < BC_NQ; i++) { t[n].in.q[i] = (real_t)v[i]; t[n].in.qd[i] = (real_t)v[3 + i]; }
+        for (i = 0; i < BC_NQ; i++) {
+            t[n].in.q[i] = (real_t)v[i];
+            t[n].in.qd[i] = (real_t)v[3 + i];
+        }
         t[n].in.h_ref = (real_t)v[6]; t[n].in.th_ref = (real_t)v[7]; t[n].in.enable = en;
         for (i = 0; i < BC_NQ; i++) t[n].tau_rec[i] = v[8 + i];
         t[n].run_start = start;
@@ -112,7 +122,10 @@ static qpd_t *read_qps(const char *path, int *n_out) {
         for (i = 0; i < 3; i++) { x.g[i] = strtod(p, &e); p = e; }
         for (i = 0; i < 3 * mm; i++) { x.C[i] = strtod(p, &e); p = e; }
         for (i = 0; i < mm; i++) { x.d[i] = strtod(p, &e); p = e; }
-        if (n == cap) { cap = cap ? 2 * cap : 1024; q = (qpd_t *)realloc(q, (size_t)cap * sizeof *q); }
+        if (n == cap) {
+            cap = cap ? 2 * cap : 1024;
+            q = (qpd_t *)realloc(q, (size_t)cap * sizeof *q);
+        }
         q[n++] = x;
     }
     fclose(f);
@@ -243,7 +256,10 @@ static void bench_replay(FILE *o, const tick_t *tk, int nt, int reps, qpd_t **qd
                 bc_output_t out;
                 uint64_t t0, t1;
                 if (tk[k].run_start) {
-                    if (bc_ctrl_init(&g_ctrl, &g_cfg) != BC_OK) { fprintf(stderr, "init\n"); exit(2); }
+                    if (bc_ctrl_init(&g_ctrl, &g_cfg) != BC_OK) {
+                        fprintf(stderr, "controller init failed\n");
+                        exit(2);
+                    }
                     if (pass == 0 && rep == 0) runs++;
                 }
                 for (i = 0; i < R_N; i++) g_hit[i] = 0;
@@ -271,7 +287,8 @@ static void bench_replay(FILE *o, const tick_t *tk, int nt, int reps, qpd_t **qd
                     double dt = (double)(g_t[R_ID1] - g_t[R_ID0]);
                     bench_push(&idqp, dt);
                     if (dt < m_id[k]) m_id[k] = dt;
-                    if (rep == 0 && k % dump_every == 0 && g_ctrl.qp.m > 0) qp_store(&g_ctrl.qp, &(*qdump)[nd++]);
+                    if (rep == 0 && k % dump_every == 0 && g_ctrl.qp.m > 0)
+                        qp_store(&g_ctrl.qp, &(*qdump)[nd++]);
                 }
                 if (rep == 0) {
                     if (out.mode == BC_MODE_BALANCE) balance++;
@@ -298,10 +315,12 @@ static void bench_replay(FILE *o, const tick_t *tk, int nt, int reps, qpd_t **qd
     bench_stats_json(o, &mpc_warm);
     fprintf(o, ", \"mpc_cold\": ");
     bench_stats_json(o, &mpc_cold);
-    fprintf(o, ", \"mpc_warm_codes\": {\"-2\": %ld, \"-1\": %ld, \"0\": %ld, \"1\": %ld, \"2\": %ld}",
+    fprintf(o, ", \"mpc_warm_codes\": {\"-2\": %ld, \"-1\": %ld, \"0\": %ld, \"1\": %ld,"
+            " \"2\": %ld}",
             codes[0], codes[1], codes[2], codes[3], codes[4]);
     fprintf(o, ", \"mpc_warm_iters_hist\": [");
-    for (i = 0; i <= g_cfg.mpc_iters_tick && i < 32; i++) fprintf(o, "%s%ld", i ? ", " : "", it_hist[i]);
+    for (i = 0; i <= g_cfg.mpc_iters_tick && i < 32; i++)
+        fprintf(o, "%s%ld", i ? ", " : "", it_hist[i]);
     fprintf(o, "], \"idqp\": ");
     bench_stats_json(o, &idqp);
     fprintf(o, ", \"tick\": ");
@@ -339,7 +358,8 @@ static void bench_qps(FILE *o, const char *name, const qpd_t *q, int nq, int rep
             if (rep == 0 && err == BC_OK) ok++;
         }
     }
-    fprintf(o, "\"%s\": {\"problems\": %d, \"ok\": %ld, \"reps\": %d, \"time\": ", name, nq, ok, reps);
+    fprintf(o, "\"%s\": {\"problems\": %d, \"ok\": %ld, \"reps\": %d, \"time\": ",
+            name, nq, ok, reps);
     bench_stats_json(o, &v);
     fprintf(o, "}");
     free(v.x);

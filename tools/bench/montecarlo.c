@@ -64,7 +64,8 @@ static void run_one(bc_solver_t solver, int P, const double *st, int ns, int win
             int warm = ws.valid;
             if (warm) bc_mpc_shift(&prob, &ws, BC_R(1.0));
             t0 = bench_now_ns();
-            bc_mpc_solve(&cfg, &prob, &ws, s, vp, warm, warm ? cfg.max_iter : cfg.max_iter_cold, &r);
+            bc_mpc_solve(&cfg, &prob, &ws, s, vp, warm, warm ? cfg.max_iter : cfg.max_iter_cold,
+                         &r);
             t1 = bench_now_ns();
             a->calls++;
             a->codes[r.code + 2]++;

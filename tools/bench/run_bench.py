@@ -50,7 +50,7 @@ class BenchSizes:
     P_list: str = "1-20"        # horizons of the cold-solve benchmark
     rist_runs: int = 3          # recorded closed-loop runs from the RIST scenario
     run_s: float = 5.0          # length of each recorded run (s)
-    replay_reps: int = 3        # replays of the recorded inputs (C)
+    replay_reps: int = 5        # replays of the recorded inputs (C)
     n_perturbed_qps: int = 500  # ID-QPs at perturbed states (Python core.idqp)
     qp_reps: int = 20           # rounds over the QPs (C)
     qp_py_reps: int = 3         # rounds over the QPs (Python peers)
@@ -350,6 +350,7 @@ def build_report(c: dict, mc: dict, peers: dict, qpp: dict, meta: dict) -> dict[
         cold[key] = {
             "median_us": med, "p99_us": cd["time"]["p99_us"], "p999_us": cd["time"]["p999_us"],
             "max_us": cd["time"]["max_us"], "codes": cd["codes"], "mean_iters": cd["mean_iters"],
+            "filtered": {k: cd["time_min_over_reps"][k] for k in ("median_us", "p99_us", "max_us")},
             "float_median_us": fl["mpc_cold"][key]["time"]["median_us"],
             "core_python_median_us": pe["core_py"]["time"]["median_us"],
             "seed_baseline_median_ms": seed_ms,
@@ -464,13 +465,15 @@ def markdown(rep: dict) -> str:
         L.append(f"| {r['what']} | {vs.strip()} | {r['budget']} {r['unit']} | "
                  f"{'PASS' if r['pass'] else 'FAIL'} |")
     L += ["", "## MPC cold solve (core guess to FOOC, double; float beside)", "",
-          "| P | core median us | p99 us | float median us | seed baseline median ms "
+          "| P | core median us | p99 us | p99 us, per-state min | float median us "
+          "| seed baseline median ms "
           "| ratio | IPOPT median us | ratio | max abs dV vs IPOPT |",
-          "|---|---|---|---|---|---|---|---|---|"]
+          "|" + "---|" * 10]
     for P in ("P20", "P10"):
         c = rep["mpc_cold"].get(P)
         if c:
             L.append(f"| {P[1:]} | {c['median_us']:.2f} | {c['p99_us']:.2f} | "
+                     f"{c['filtered']['p99_us']:.2f} | "
                      f"{c['float_median_us']:.2f} | {c['seed_baseline_median_ms']:.1f} | "
                      f"{c['ratio_vs_seed_baseline']:.0f}x | {c['ipopt_median_us']:.0f} | "
                      f"{c['ratio_vs_ipopt']:.0f}x | {c['ipopt_max_abs_dV']:.1e} |")
@@ -510,7 +513,7 @@ def markdown(rep: dict) -> str:
           f"({q['problems']} problems in Python).", "",
           "## Section 5.1 Monte Carlo (ideal ALIP, every MPC call, double)", "",
           "| solver | calls | -2 | -1 | 0 | 1 | 2 | codes 0/1/2 | diverged | mean iters "
-          "| median solve us | float codes 0/1/2 |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+          "| median solve us | float codes 0/1/2 |", "|" + "---|" * 12]
     for s in ("newton", "ngd"):
         m = rep["montecarlo"][s]
         cf = m["codes"]
@@ -540,6 +543,7 @@ def figures(c: dict, mc: dict, out: Path) -> None:
     for a, t in zip(ax, ("mean iterations per call", "median time per iteration (us)",
                          "median time per call (us)")):
         a.set_xlabel("prediction horizon P")
+        a.set_xticks([1, 5, 10, 15, 20])
         a.set_title(t)
         a.grid(alpha=0.3)
     ax[1].set_yscale("log")
@@ -561,6 +565,7 @@ def figures(c: dict, mc: dict, out: Path) -> None:
             a.bar(Ps, fr, bottom=bottom, color=colors[code], label=f"code {code}")
             bottom += fr
         a.set_title(f"{s}: break codes over every MPC call")
+        a.set_xticks([1, 5, 10, 15, 20])
         a.set_xlabel("prediction horizon P")
     ax[0].set_ylabel("fraction of calls")
     ax[1].legend(loc="lower right", fontsize=8)

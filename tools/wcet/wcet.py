@@ -429,7 +429,8 @@ def main(argv: list[str] | None = None) -> int:
         print(table(report, budgets))
         for b in broken:
             print(f"wcet: BUDGET BROKEN: {b}")
-    print(f"wcet: {'PASS' if not broken else 'FAIL'} ({report['corpus_ticks']} corpus ticks)")
+    verdict = "PASS" if not broken else "FAIL" + (" (not enforced)" if args.no_enforce else "")
+    print(f"wcet: {verdict} ({report['corpus_ticks']} corpus ticks)")
     return 1 if (broken and not args.no_enforce) else 0
 
 

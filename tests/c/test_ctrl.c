@@ -1,0 +1,130 @@
+#include "bc_test.h"
+#include "bc_ctrl.h"
+
+static bc_ctrl_cfg_t cfg;
+static bc_ctrl_t ctrl;
+
+static void make_input(bc_input_t *in, uint32_t seq, const real_t q[3]) {
+    int i;
+    in->seq = seq; in->t_us = seq * 1000u;
+    for (i = 0; i < 3; i++) { in->q[i] = q[i]; in->qd[i] = BC_R(0.0); }
+    in->h_ref = BC_R(0.9); in->th_ref = BC_R(1.5707963267948966); in->enable = 1;
+}
+
+static int torques_ok(const bc_output_t *o) {
+    int i, ok = 1;
+    for (i = 0; i < 3; i++) ok &= bc_isfinite(o->tau[i]) && bc_fabs(o->tau[i]) <= cfg.idqp.tau_max;
+    return ok;
+}
+
+/* INIT -> STANDBY at init; STANDBY -> BALANCE on enable; BALANCE -> STANDBY on disable;
+ * fault latched until reset; reset -> STANDBY -> BALANCE. */
+static void test_mode_machine(void) {
+    bc_input_t in;
+    bc_output_t o;
+    real_t q[3];
+    volatile real_t zero = BC_R(0.0);
+    uint32_t s = 1u;
+    bc_ctrl_cfg_default(&cfg);
+    BC_CHECK(bc_model_stance(&cfg.model, BC_R(0.9), q) == BC_OK);
+    BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
+    BC_CHECK(ctrl.mode == BC_MODE_STANDBY);
+    make_input(&in, s++, q); in.enable = 0;
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(o.mode == BC_MODE_STANDBY);
+    make_input(&in, s++, q);
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(o.mode == BC_MODE_BALANCE && o.faults == 0u && torques_ok(&o));
+    BC_CHECK(o.mpc_solved);
+    make_input(&in, s++, q); in.enable = 0;
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(o.mode == BC_MODE_STANDBY);
+    make_input(&in, s++, q);
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(o.mode == BC_MODE_BALANCE);
+    /* NaN: rejected, latched, torques finite */
+    make_input(&in, s++, q); in.q[1] = zero / zero;
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(o.mode == BC_MODE_FAULT && (o.faults & BC_FAULT_INPUT) && o.reject == BC_REJ_NONFINITE);
+    BC_CHECK(torques_ok(&o));
+    BC_CHECK(ctrl.rejects[BC_REJ_NONFINITE] == 1u);
+    make_input(&in, s++, q);
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(o.mode == BC_MODE_FAULT);   /* latched on good input */
+    bc_ctrl_reset(&ctrl);
+    BC_CHECK(ctrl.mode == BC_MODE_STANDBY && ctrl.faults == 0u);
+    make_input(&in, s++, q);
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(o.mode == BC_MODE_BALANCE && o.faults == 0u);
+    /* out-of-order sequence */
+    make_input(&in, s - 3u, q);
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(o.mode == BC_MODE_FAULT && (o.faults & BC_FAULT_SEQ) && o.reject == BC_REJ_SEQ);
+    bc_ctrl_reset(&ctrl);
+    /* stale time stamp: seq advances, time does not */
+    make_input(&in, s++, q); in.t_us = ctrl.last_t_us;
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK((o.faults & BC_FAULT_STALE) && o.reject == BC_REJ_STALE);
+    bc_ctrl_reset(&ctrl);
+    /* out of range */
+    make_input(&in, s++, q); in.qd[0] = BC_R(1e6);
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK((o.faults & BC_FAULT_INPUT) && o.reject == BC_REJ_RANGE && torques_ok(&o));
+    bc_ctrl_reset(&ctrl);
+    /* watchdog: no new input for longer than watchdog_us */
+    make_input(&in, s++, q);
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(o.mode == BC_MODE_BALANCE);
+    bc_ctrl_no_input(&ctrl, in.t_us + cfg.watchdog_us / 2u, &o);
+    BC_CHECK(o.mode == BC_MODE_BALANCE);
+    bc_ctrl_no_input(&ctrl, in.t_us + cfg.watchdog_us + 1000u, &o);
+    BC_CHECK(o.mode == BC_MODE_FAULT && (o.faults & BC_FAULT_WATCHDOG) && torques_ok(&o));
+}
+
+/* Joint at its limit, and a bad configuration. */
+static void test_faults_config(void) {
+    bc_input_t in;
+    bc_output_t o;
+    real_t q[3];
+    bc_ctrl_cfg_default(&cfg);
+    BC_CHECK(bc_model_stance(&cfg.model, BC_R(0.9), q) == BC_OK);
+    BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
+    q[1] = cfg.idqp.q_min[1];
+    make_input(&in, 1u, q);
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(o.mode == BC_MODE_FAULT && (o.faults & BC_FAULT_JOINT) && torques_ok(&o));
+    cfg.mpc.horizon = BC_P_MAX + 1;
+    BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_ERR_CONFIG);
+    cfg.mpc.horizon = 10;
+    cfg.mpc_period_ticks = 0;
+    BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_ERR_CONFIG);
+}
+
+/* Split form: fast steps use the plan the MPC step publishes (hand-off sequence). */
+static void test_split_handoff(void) {
+    bc_input_t in;
+    bc_output_t o;
+    real_t q[3];
+    uint32_t seq0;
+    bc_ctrl_cfg_default(&cfg);
+    BC_CHECK(bc_model_stance(&cfg.model, BC_R(0.9), q) == BC_OK);
+    q[0] -= BC_R(0.02);   /* shank tilted forward: COM ahead of the ankle */
+    BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
+    make_input(&in, 1u, q);
+    bc_ctrl_fast_step(&ctrl, &in, &o);
+    BC_CHECK(!o.mpc_solved && o.plan[1] == BC_R(0.0));
+    seq0 = ctrl.plans[ctrl.plan_idx].seq;
+    BC_CHECK((ctrl.snap_seq & 1u) == 0u && ctrl.snap.valid);
+    bc_ctrl_mpc_step(&ctrl);
+    BC_CHECK(ctrl.plans[ctrl.plan_idx].seq == seq0 + 1u);
+    make_input(&in, 2u, q);
+    bc_ctrl_fast_step(&ctrl, &in, &o);
+    BC_CHECK(o.plan[1] != BC_R(0.0));   /* leaning forward: ankle torque planned */
+    BC_CHECK(o.plan[1] < BC_R(0.0));
+    BC_CHECK(torques_ok(&o));
+}
+
+const bc_test_case_t bc_tests_ctrl[] = {
+    {"mode_machine", test_mode_machine}, {"faults_config", test_faults_config},
+    {"split_handoff", test_split_handoff} };
+const int bc_tests_ctrl_count = 3;
