@@ -50,30 +50,60 @@ $(BUILD)/host/$1/bc_fw: $$(FW_OBJS_$1) | $(SETUP_STAMP)
 endef
 $(foreach p,double float,$(eval $(call FW_PREC_RULES,$p)))
 
+# Through a rename: a running bc_fw (Text file busy) must not fail the build.
 $(BUILD)/host/bc_fw: $(BUILD)/host/double/bc_fw
-	cp $< $@
+	cp $< $@.tmp && mv -f $@.tmp $@
 
 .PHONY: bc_fw hil-lcm hil-can test-hil
 bc_fw: $(BUILD)/host/bc_fw $(BUILD)/host/float/bc_fw
 
-# Duration of the make targets' HVT runs (s); empty = the scenario's 30 s. `make test`
-# runs tests/py/test_hil.py, whose runs are shorter (stated there).
+# make hil-lcm / hil-can: the full 30 s HVT by default (HIL_DURATION overrides it; HVT
+# steps at 5 and 20 s, so it must stay above 20). Measured here: hil-lcm about 30 s;
+# hil-can about 10-15 min, since the VM runs under QEMU TCG at about 1/20 of real time.
+#
+# make test runs them shortened (test-hil-lcm, test-hil-can): HVT with its height steps
+# compressed to 0.5 s and 1.0 s, 1.5 s in all (build/hil/hvt_short.toml, written below),
+# and checks that every lock-step tick was answered; plus tests/py/test_hil.py (test-hil).
+HIL_SCENARIO ?= tests/scenarios/hvt.toml
 HIL_DURATION ?=
 HIL_OUT      ?= $(BUILD)/hil
 hil_dur = $(if $(HIL_DURATION),--duration $(HIL_DURATION))
+HIL_SHORT    := $(BUILD)/hil/hvt_short.toml
+# Last stdout line = run JSON: fail unless every tick got its command.
+hil_check = $(PY) -c 'import json, sys; d = json.loads(sys.stdin.read().splitlines()[-1]); \
+  h = d["hil"]; print("hil-$1: ticks", d["ticks"], "timeouts", h["lockstep_timeouts"], \
+  "firmware steps", h["firmware"]["steps"], "wall_s", d["wall_s"]); \
+  sys.exit(h["lockstep_timeouts"] != 0 or h["firmware"]["steps"] != d["ticks"])'
 
 hil-lcm: setup bc_fw core
-	tools/netns_run.sh $(PY) -m sim_bridge hil tests/scenarios/hvt.toml --transport lcm \
-	  --mode lockstep $(hil_dur) --out $(HIL_OUT)/lcm
+	@mkdir -p $(HIL_OUT)
+	set -o pipefail; tools/netns_run.sh $(PY) -m sim_bridge hil $(HIL_SCENARIO) \
+	  --transport lcm --mode lockstep $(hil_dur) --out $(HIL_OUT)/lcm | tee $(HIL_OUT)/lcm.log
 
 hil-can: setup bc_fw core
-	tools/vm/vm_run.sh --timeout 1800 $(PY) -m sim_bridge hil tests/scenarios/hvt.toml \
-	  --transport can --mode lockstep $(hil_dur) --out $(HIL_OUT)/can
+	@mkdir -p $(HIL_OUT)
+	set -o pipefail; tools/vm/vm_run.sh --timeout 3600 $(PY) -m sim_bridge hil \
+	  $(HIL_SCENARIO) --transport can --mode lockstep $(hil_dur) --out $(HIL_OUT)/can \
+	  | tee $(HIL_OUT)/can.log
+
+$(HIL_SHORT): mk/hil.mk
+	@mkdir -p $(@D)
+	printf '%s\n' 'kind = "hvt"' 'name = "hvt_short"' 'duration_s = 1.5' 'seed = 3' \
+	  '[perturbation]' 'q_rad = 0.1' 'qd_rad_s = 0.1' '[reference]' \
+	  'height = [[0.0, 0.9], [0.5, 0.8], [1.0, 1.0]]' >$@
+
+.PHONY: test-hil-lcm test-hil-can
+test-hil-lcm: $(HIL_SHORT)
+	$(MAKE) --no-print-directory hil-lcm HIL_SCENARIO=$(HIL_SHORT) HIL_DURATION= \
+	  HIL_OUT=$(BUILD)/hil/short
+	tail -n 1 $(BUILD)/hil/short/lcm.log | $(call hil_check,lcm)
+
+test-hil-can: $(HIL_SHORT)
+	$(MAKE) --no-print-directory hil-can HIL_SCENARIO=$(HIL_SHORT) HIL_DURATION= \
+	  HIL_OUT=$(BUILD)/hil/short
+	tail -n 1 $(BUILD)/hil/short/can.log | $(call hil_check,can)
 
 test-hil: setup bc_fw core
 	$(PY) -m pytest -q tests/py/test_hil.py
 
-TEST_TARGETS += test-hil
-
-# tests/py/test_hil.py is also collected by test-py: it needs the firmware there too.
-test-py: bc_fw
+TEST_TARGETS += test-hil-lcm test-hil-can test-hil

@@ -14,15 +14,21 @@
 #include "bc_fw.h"
 #include "bc_hal.h"
 
-int bc_fw_seq_check(const bc_fw_seq_t *s, int64_t seq) {
+int bc_fw_seq_check(const bc_fw_seq_t *s, int64_t seq, int64_t utime) {
     if (!s->have) return 0;
     if (seq == s->last) return 1;
-    return seq < s->last ? 2 : 0;
+    if (seq < s->last || utime <= s->last_utime) return 2;
+    /* differences only after the ordering checks: no signed overflow */
+    if ((uint64_t)seq - (uint64_t)s->last > (uint64_t)BC_FW_SEQ_WINDOW
+        || (uint64_t)utime - (uint64_t)s->last_utime > (uint64_t)BC_FW_UTIME_WINDOW_US)
+        return 3;
+    return 0;
 }
 
-void bc_fw_seq_accept(bc_fw_seq_t *s, int64_t seq) {
+void bc_fw_seq_accept(bc_fw_seq_t *s, int64_t seq, int64_t utime) {
     s->have = 1;
     s->last = seq;
+    s->last_utime = utime;
 }
 
 static int finite_d(double x) { double d = x - x; return d == d; }

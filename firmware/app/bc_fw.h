@@ -57,9 +57,17 @@ typedef struct {
     uint32_t tx_cmd, tx_status, tx_fail;
 } bc_fw_counts_t;
 
+/* A sample more than this far ahead of the last accepted one is not believed (a corrupted
+ * seq or time stamp would otherwise lock out every later, genuine sample): counted as out
+ * of range and ignored. 1000 samples / 1 s is far beyond any real gap at 1 kHz (the
+ * core's watchdog, 20 ms, has long latched by then). */
+#define BC_FW_SEQ_WINDOW 1000
+#define BC_FW_UTIME_WINDOW_US 1000000
+
 typedef struct {
     int have;
-    int64_t last;
+    int64_t last;            /* seq of the last accepted sample */
+    int64_t last_utime;      /* its time stamp (us) */
 } bc_fw_seq_t;
 
 typedef struct {
@@ -77,9 +85,10 @@ typedef struct {
     uint64_t t_start_us, t_last_rx_us;
 } bc_fw_t;
 
-/* 0 accept, 1 duplicate, 2 stale (older). Does not update the filter. */
-int bc_fw_seq_check(const bc_fw_seq_t *s, int64_t seq);
-void bc_fw_seq_accept(bc_fw_seq_t *s, int64_t seq);
+/* 0 accept, 1 duplicate, 2 stale (older seq or time stamp not advancing), 3 too far
+ * ahead (seq or time stamp beyond the windows above). Does not update the filter. */
+int bc_fw_seq_check(const bc_fw_seq_t *s, int64_t seq, int64_t utime);
+void bc_fw_seq_accept(bc_fw_seq_t *s, int64_t seq, int64_t utime);
 /* 1 when q, qd are finite and within the core's configured ranges. */
 int bc_fw_state_ok(const bc_fw_t *fw, const double q[3], const double qd[3]);
 /* Applies a reference (mode_request BC_MSG_REQ_*); 0 accepted, -1 out of range. */

@@ -105,10 +105,11 @@ static void on_state(const lcm_recv_buf_t *rb, const char *ch, void *user) {
         return;
     }
     if (!bc_fw_state_ok(fw, m.q, m.qd)) { fw->n.out_of_range++; return; }
-    r = bc_fw_seq_check(&fw->seq, m.seq);
+    r = bc_fw_seq_check(&fw->seq, m.seq, m.utime);
     if (r == 1) { fw->n.duplicate++; return; }
     if (r == 2) { fw->n.stale++; return; }
-    bc_fw_seq_accept(&fw->seq, m.seq);
+    if (r == 3) { fw->n.out_of_range++; return; }
+    bc_fw_seq_accept(&fw->seq, m.seq, m.utime);
     fw->n.rx_state++;
     fw->t_last_rx_us = bc_hal_now_us();
     if (!fw->opt.realtime) {

@@ -36,7 +36,7 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     bc_idqp_cfg_default(&c->idqp);
     c->tick_us = 1000u;
     c->mpc_period_ticks = 1;
-    c->mpc_iters_tick = 3;
+    c->mpc_iters_tick = 2;  /* real-time iteration; WCET = 2 x one iteration + rest */
     c->q_abs_max = BC_R(12.5);     /* the MIT position range */
     c->qd_abs_max = BC_R(65.0);    /* the MIT velocity range */
     c->h_ref_min = BC_R(0.7);

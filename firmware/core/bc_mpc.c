@@ -28,7 +28,8 @@ void bc_mpc_cfg_default(bc_mpc_cfg_t *c) {
     c->eps_step = BC_REAL_IS_FLOAT ? BC_R(1e-6) : BC_R(1e-10);
     c->ls_beta = BC_R(0.5);
     c->ls_c1 = BC_R(1e-4);
-    c->ls_max = 30;
+    c->ls_max = 12;  /* alpha down to 2^-11 of the first trial */
+    c->ls_max_warm = 4;
     c->ftb_tau = BC_R(0.995);
     c->ngd_alpha0 = BC_R(1e-3);
     c->lm_lambda = BC_R(1e-3);
@@ -67,10 +68,10 @@ int bc_mpc_setup(const bc_mpc_cfg_t *cfg, real_t mass, real_t g, real_t z,
 }
 
 /* -log(1 - (y/b)^2) and its first two derivatives in y; returns 0 outside |y| < b. */
-static int bar(real_t y, real_t b, real_t *f, real_t *d1, real_t *d2) {
+static inline int bar(real_t y, real_t b, real_t *f, real_t *d1, real_t *d2) {
     real_t r = y / b, den = BC_R(1.0) - r * r;
     if (!(den > BC_R(0.0))) return 0;
-    if (f) *f = -bc_log(den);
+    if (f) *f = -bc_log_fast(den);
     if (d1) *d1 = BC_R(2.0) * r / (b * den);
     if (d2) *d2 = BC_R(2.0) * (BC_R(1.0) + r * r) / (b * b * den * den);
     return 1;
@@ -108,7 +109,7 @@ real_t bc_mpc_cost(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t 
 
 /* Stage derivatives of the state cost at s_k: gradient qs (2) and the barrier curvature
  * h (scalar, times c c^T). */
-static void state_derivs(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, real_t zeta,
+static inline void state_derivs(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, real_t zeta,
                          const real_t s[BC_NS], real_t qs[BC_NS], real_t *h) {
     real_t y = p->c[0] * s[0] + p->c[1] * s[1], d1 = BC_R(0.0), d2 = BC_R(0.0);
     (void)bar(y, zeta, 0, &d1, &d2);
@@ -206,121 +207,133 @@ void bc_mpc_hessian(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t
 
 int bc_mpc_newton_dir(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t *ws,
                       const real_t s0[BC_NS], const real_t v_prev[BC_NV], real_t lambda) {
-    const bc_alip_t *a = &p->alip;
-    /* Value function of z = [ds_k, dv_{k-1}]: 1/2 z^T P z + pv^T z. */
-    real_t P[4][4], pv[4];
-    int n = p->horizon, k, i, j, r, c;
+    /* Riccati recursion on z_k = [ds_k, dv_{k-1}] with value 1/2 z^T P z + p^T z,
+     * P = [[Pss, Psw], [Psw^T, Pww]]. With Quu = L L^T (2x2 Cholesky), Y = L^-1 Quz_s,
+     * Yw = L^-1 (2 Wd), yq = L^-1 qu, the update is symmetric by construction:
+     *   Pss <- Qzz_ss - Y^T Y,  Psw <- Y^T Yw,  Pww <- 2 Wd - Yw^T Yw,
+     *   ps  <- qz_s - Y^T yq,   pw  <- -g_delta + Yw^T yq,
+     *   K = -L^-T [Y | -Yw],    kff = -L^-T yq. */
+    const real_t (*A)[2] = p->alip.ad, (*B)[2] = p->alip.bd;
+    const real_t c0 = p->c[0], c1 = p->c[1];
+    const real_t wd0 = BC_R(2.0) * cfg->w_d[0], wd1 = BC_R(2.0) * cfg->w_d[1];
+    const real_t ws0 = BC_R(2.0) * cfg->w_s[0], ws1 = BC_R(2.0) * cfg->w_s[1];
+    real_t pss[2][2], psw[2][2], pww[2][2], ps[2], pw[2];
+    int n = p->horizon, k, i, r;
     rollout(p, s0, &ws->v[0][0], ws->s);
-    {   /* terminal: P = blkdiag(Q_P, 0) */
+    {
         real_t qs[BC_NS], h;
         state_derivs(cfg, p, ws->zeta_eff, ws->s[n], qs, &h);
-        for (r = 0; r < 4; r++) { pv[r] = BC_R(0.0); for (c = 0; c < 4; c++) P[r][c] = BC_R(0.0); }
-        for (r = 0; r < 2; r++) {
-            pv[r] = qs[r];
-            for (c = 0; c < 2; c++)
-                P[r][c] = (r == c ? BC_R(2.0) * cfg->w_s[r] : BC_R(0.0)) + h * p->c[r] * p->c[c];
-        }
+        pss[0][0] = ws0 + h * c0 * c0; pss[0][1] = h * c0 * c1; pss[1][0] = pss[0][1];
+        pss[1][1] = ws1 + h * c1 * c1;
+        psw[0][0] = psw[0][1] = psw[1][0] = psw[1][1] = BC_R(0.0);
+        pww[0][0] = pww[0][1] = pww[1][0] = pww[1][1] = BC_R(0.0);
+        ps[0] = qs[0]; ps[1] = qs[1]; pw[0] = pw[1] = BC_R(0.0);
     }
     for (k = n - 1; k >= 0; k--) {
-        real_t pb[2][2], quu[2][2], qus[2][2], qu[2], qzz[2][2], qz[2], gd[2], l[4];
-        real_t qs[BC_NS] = { BC_R(0.0), BC_R(0.0) }, h = BC_R(0.0);
-        if (k >= 1) state_derivs(cfg, p, ws->zeta_eff, ws->s[k], qs, &h);
-        /* pb = Pss B */
-        for (r = 0; r < 2; r++)
-            for (c = 0; c < 2; c++) pb[r][c] = P[r][0] * a->bd[0][c] + P[r][1] * a->bd[1][c];
+        real_t pb[2][2], t[2][2], qus[2][2], quu00, quu01, quu11, qu[2], gd[2];
+        real_t l00, l10, l11, y[2][2], yw00, yw10, yw11, yq0, yq1;
+        for (r = 0; r < 2; r++) {  /* pb = Pss B */
+            pb[r][0] = pss[r][0] * B[0][0] + pss[r][1] * B[1][0];
+            pb[r][1] = pss[r][0] * B[0][1] + pss[r][1] * B[1][1];
+        }
         for (i = 0; i < 2; i++) {
-            real_t d2 = BC_R(0.0), d1 = BC_R(0.0);
+            real_t d1 = BC_R(0.0), d2 = BC_R(0.0);
             const real_t vp = k == 0 ? v_prev[i] : ws->v[k - 1][i];
             (void)bar(ws->v[k][i], p->vmax[i], 0, &d1, &d2);
             gd[i] = BC_R(2.0) * cfg->w_d[i] * (ws->v[k][i] - vp);
-            qu[i] = cfg->w_v2 * d1 + gd[i] + a->bd[0][i] * pv[0] + a->bd[1][i] * pv[1] + pv[2 + i];
-            for (j = 0; j < 2; j++) {
-                /* B^T Pss B + B^T Psw + Pws B + Pww */
-                quu[i][j] = a->bd[0][i] * pb[0][j] + a->bd[1][i] * pb[1][j]
-                          + a->bd[0][i] * P[0][2 + j] + a->bd[1][i] * P[1][2 + j]
-                          + P[2 + i][0] * a->bd[0][j] + P[2 + i][1] * a->bd[1][j]
-                          + P[2 + i][2 + j];
-            }
-            quu[i][i] += cfg->w_v2 * d2 + BC_R(2.0) * cfg->w_d[i] + lambda;
+            qu[i] = cfg->w_v2 * d1 + gd[i] + B[0][i] * ps[0] + B[1][i] * ps[1] + pw[i];
+            /* t = B^T Pss + Psw^T (input x state) */
+            t[i][0] = pb[0][i] + psw[0][i];
+            t[i][1] = pb[1][i] + psw[1][i];
+            if (i == 0) quu00 = cfg->w_v2 * d2 + wd0 + lambda;
+            else quu11 = cfg->w_v2 * d2 + wd1 + lambda;
         }
-        /* Quz_s = (B^T Pss + Pws) A */
+        /* Quu += B^T Pss B + B^T Psw + Psw^T B + Pww */
+        quu00 += B[0][0] * pb[0][0] + B[1][0] * pb[1][0]
+               + BC_R(2.0) * (B[0][0] * psw[0][0] + B[1][0] * psw[1][0]) + pww[0][0];
+        quu11 += B[0][1] * pb[0][1] + B[1][1] * pb[1][1]
+               + BC_R(2.0) * (B[0][1] * psw[0][1] + B[1][1] * psw[1][1]) + pww[1][1];
+        quu01 = B[0][0] * pb[0][1] + B[1][0] * pb[1][1]
+              + B[0][0] * psw[0][1] + B[1][0] * psw[1][1]
+              + psw[0][0] * B[0][1] + psw[1][0] * B[1][1] + pww[0][1];
+        for (i = 0; i < 2; i++) {  /* Quz_s = t A */
+            qus[i][0] = t[i][0] * A[0][0] + t[i][1] * A[1][0];
+            qus[i][1] = t[i][0] * A[0][1] + t[i][1] * A[1][1];
+        }
+        if (!(quu00 > BC_R(0.0)) || !bc_isfinite(quu00)) return BC_ERR_NOT_PD;
+        l00 = bc_sqrt(quu00);
+        l10 = quu01 / l00;
+        l11 = quu11 - l10 * l10;
+        if (!(l11 > BC_R(64.0) * BC_EPS * quu11) || !bc_isfinite(l11)) return BC_ERR_NOT_PD;
+        l11 = bc_sqrt(l11);
         for (i = 0; i < 2; i++) {
-            real_t t0 = pb[0][i] + P[2 + i][0], t1 = pb[1][i] + P[2 + i][1];
-            qus[i][0] = t0 * a->ad[0][0] + t1 * a->ad[1][0];
-            qus[i][1] = t0 * a->ad[0][1] + t1 * a->ad[1][1];
+            y[0][i] = qus[0][i] / l00;
+            y[1][i] = (qus[1][i] - l10 * y[0][i]) / l11;
         }
-        /* Qzz_ss = Q_k + A^T Pss A, qz_s = q_k + A^T ps */
-        for (r = 0; r < 2; r++) {
-            for (c = 0; c < 2; c++) {
-                real_t sum = (k >= 1 ? ((r == c ? BC_R(2.0) * cfg->w_s[r] : BC_R(0.0))
-                                        + h * p->c[r] * p->c[c]) : BC_R(0.0));
-                int x, y;
-                for (x = 0; x < 2; x++) for (y = 0; y < 2; y++) sum += a->ad[x][r] * P[x][y] * a->ad[y][c];
-                qzz[r][c] = sum;
+        yw00 = wd0 / l00;
+        yw10 = -l10 * yw00 / l11;
+        yw11 = wd1 / l11;
+        yq0 = qu[0] / l00;
+        yq1 = (qu[1] - l10 * yq0) / l11;
+        {   /* K = -L^-T [Y | -Yw], kff = -L^-T yq */
+            real_t x1;
+            for (i = 0; i < 2; i++) {
+                x1 = y[1][i] / l11;
+                ws->kfb[k][1][i] = -x1;
+                ws->kfb[k][0][i] = -(y[0][i] - l10 * x1) / l00;
             }
-            qz[r] = qs[r] + a->ad[0][r] * pv[0] + a->ad[1][r] * pv[1];
+            x1 = -yw10 / l11;
+            ws->kfb[k][1][2] = -x1;
+            ws->kfb[k][0][2] = -(-yw00 - l10 * x1) / l00;
+            x1 = -yw11 / l11;
+            ws->kfb[k][1][3] = -x1;
+            ws->kfb[k][0][3] = -(BC_R(0.0) - l10 * x1) / l00;
+            x1 = yq1 / l11;
+            ws->kff[k][1] = -x1;
+            ws->kff[k][0] = -(yq0 - l10 * x1) / l00;
         }
-        /* 2x2 Cholesky of Quu. */
-        l[0] = quu[0][0];
-        if (!(l[0] > BC_R(0.0)) || !bc_isfinite(l[0])) return BC_ERR_NOT_PD;
-        l[0] = bc_sqrt(l[0]);
-        l[1] = quu[1][0] / l[0];
-        l[2] = quu[1][1] - l[1] * l[1];
-        if (!(l[2] > BC_R(64.0) * BC_EPS * quu[1][1]) || !bc_isfinite(l[2])) return BC_ERR_NOT_PD;
-        l[2] = bc_sqrt(l[2]);
+        if (k == 0) break;
         {
-            /* K = -Quu^-1 [Quz_s | -2 Wd], kff = -Quu^-1 qu; columns solved one by one. */
-            real_t rhs[5][2];
-            int col;
-            rhs[0][0] = qus[0][0]; rhs[0][1] = qus[1][0];
-            rhs[1][0] = qus[0][1]; rhs[1][1] = qus[1][1];
-            rhs[2][0] = -BC_R(2.0) * cfg->w_d[0]; rhs[2][1] = BC_R(0.0);
-            rhs[3][0] = BC_R(0.0); rhs[3][1] = -BC_R(2.0) * cfg->w_d[1];
-            rhs[4][0] = qu[0]; rhs[4][1] = qu[1];
-            for (col = 0; col < 5; col++) {
-                real_t y0 = rhs[col][0] / l[0];
-                real_t y1 = (rhs[col][1] - l[1] * y0) / l[2];
-                real_t x1 = y1 / l[2];
-                real_t x0 = (y0 - l[1] * x1) / l[0];
-                if (col < 4) { ws->kfb[k][0][col] = -x0; ws->kfb[k][1][col] = -x1; }
-                else { ws->kff[k][0] = -x0; ws->kff[k][1] = -x1; }
+            real_t qs[BC_NS], h, pa[2][2], n00, n01, n11, nps0, nps1;
+            state_derivs(cfg, p, ws->zeta_eff, ws->s[k], qs, &h);
+            for (r = 0; r < 2; r++) {  /* pa = Pss A */
+                pa[r][0] = pss[r][0] * A[0][0] + pss[r][1] * A[1][0];
+                pa[r][1] = pss[r][0] * A[0][1] + pss[r][1] * A[1][1];
             }
-            if (k == 0) break;
-            /* P_k = Qzz + Quz^T K, pv_k = qz + Quz^T kff, with Quz = [qus | -2 Wd]. */
-            {
-                real_t quz[2][4], np[4][4], npv[4];
-                for (i = 0; i < 2; i++) {
-                    quz[i][0] = qus[i][0]; quz[i][1] = qus[i][1];
-                    quz[i][2] = i == 0 ? -BC_R(2.0) * cfg->w_d[0] : BC_R(0.0);
-                    quz[i][3] = i == 1 ? -BC_R(2.0) * cfg->w_d[1] : BC_R(0.0);
-                }
-                for (r = 0; r < 4; r++) {
-                    for (c = 0; c < 4; c++) {
-                        real_t base = BC_R(0.0);
-                        if (r < 2 && c < 2) base = qzz[r][c];
-                        else if (r >= 2 && r == c) base = BC_R(2.0) * cfg->w_d[r - 2];
-                        np[r][c] = base + quz[0][r] * ws->kfb[k][0][c] + quz[1][r] * ws->kfb[k][1][c];
-                    }
-                    npv[r] = (r < 2 ? qz[r] : -gd[r - 2])
-                           + quz[0][r] * ws->kff[k][0] + quz[1][r] * ws->kff[k][1];
-                }
-                for (r = 0; r < 4; r++) {
-                    pv[r] = npv[r];
-                    for (c = 0; c < 4; c++) P[r][c] = BC_R(0.5) * (np[r][c] + np[c][r]);
-                }
-            }
+            /* Qzz_ss = Q_k + A^T Pss A, minus Y^T Y */
+            n00 = ws0 + h * c0 * c0 + A[0][0] * pa[0][0] + A[1][0] * pa[1][0]
+                - (y[0][0] * y[0][0] + y[1][0] * y[1][0]);
+            n01 = h * c0 * c1 + A[0][0] * pa[0][1] + A[1][0] * pa[1][1]
+                - (y[0][0] * y[0][1] + y[1][0] * y[1][1]);
+            n11 = ws1 + h * c1 * c1 + A[0][1] * pa[0][1] + A[1][1] * pa[1][1]
+                - (y[0][1] * y[0][1] + y[1][1] * y[1][1]);
+            nps0 = qs[0] + A[0][0] * ps[0] + A[1][0] * ps[1] - (y[0][0] * yq0 + y[1][0] * yq1);
+            nps1 = qs[1] + A[0][1] * ps[0] + A[1][1] * ps[1] - (y[0][1] * yq0 + y[1][1] * yq1);
+            /* Psw = Y^T Yw (Yw lower triangular: [[yw00, 0], [yw10, yw11]]) */
+            psw[0][0] = y[0][0] * yw00 + y[1][0] * yw10;
+            psw[0][1] = y[1][0] * yw11;
+            psw[1][0] = y[0][1] * yw00 + y[1][1] * yw10;
+            psw[1][1] = y[1][1] * yw11;
+            pww[0][0] = wd0 - (yw00 * yw00 + yw10 * yw10);
+            pww[0][1] = -(yw10 * yw11);
+            pww[1][0] = pww[0][1];
+            pww[1][1] = wd1 - yw11 * yw11;
+            pw[0] = -gd[0] + yw00 * yq0 + yw10 * yq1;
+            pw[1] = -gd[1] + yw11 * yq1;
+            pss[0][0] = n00; pss[0][1] = n01; pss[1][0] = n01; pss[1][1] = n11;
+            ps[0] = nps0; ps[1] = nps1;
         }
     }
     {   /* forward pass: z_0 = 0 */
-        real_t z[4] = { BC_R(0.0), BC_R(0.0), BC_R(0.0), BC_R(0.0) };
+        real_t z0 = BC_R(0.0), z1 = BC_R(0.0), z2 = BC_R(0.0), z3 = BC_R(0.0);
         ws->ds[0][0] = ws->ds[0][1] = BC_R(0.0);
         for (k = 0; k < n; k++) {
             for (i = 0; i < 2; i++)
-                ws->dv[k][i] = ws->kff[k][i] + ws->kfb[k][i][0] * z[0] + ws->kfb[k][i][1] * z[1]
-                             + ws->kfb[k][i][2] * z[2] + ws->kfb[k][i][3] * z[3];
-            bc_alip_predict(a, ws->ds[k], ws->dv[k], ws->ds[k + 1]);
-            z[0] = ws->ds[k + 1][0]; z[1] = ws->ds[k + 1][1];
-            z[2] = ws->dv[k][0]; z[3] = ws->dv[k][1];
+                ws->dv[k][i] = ws->kff[k][i] + ws->kfb[k][i][0] * z0 + ws->kfb[k][i][1] * z1
+                             + ws->kfb[k][i][2] * z2 + ws->kfb[k][i][3] * z3;
+            bc_alip_predict(&p->alip, ws->ds[k], ws->dv[k], ws->ds[k + 1]);
+            z0 = ws->ds[k + 1][0]; z1 = ws->ds[k + 1][1];
+            z2 = ws->dv[k][0]; z3 = ws->dv[k][1];
         }
     }
     return BC_OK;
@@ -375,14 +388,41 @@ static real_t max_step(const bc_mpc_prob_t *p, const bc_mpc_ws_t *ws) {
 
 static real_t norm2(const real_t *x, int n) { return bc_sqrt(bc_la_dot(x, x, n)); }
 
+/* f(V + alpha dV) from the states s + alpha ds (linear dynamics: no rollout). */
+static real_t cost_along(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, const bc_mpc_ws_t *ws,
+                         const real_t v_prev[BC_NV], real_t alpha) {
+    real_t f = BC_R(0.0), b;
+    int k, i, n = p->horizon;
+    for (k = 0; k < n; k++) {
+        for (i = 0; i < BC_NV; i++) {
+            real_t v = ws->v[k][i] + alpha * ws->dv[k][i];
+            real_t vp = k == 0 ? v_prev[i] : ws->v[k - 1][i] + alpha * ws->dv[k - 1][i];
+            f += cfg->w_d[i] * (v - vp) * (v - vp);
+            if (!bar(v, p->vmax[i], &b, 0, 0)) return BC_REAL_MAX;
+            f += cfg->w_v2 * b;
+        }
+        {
+            real_t x = ws->s[k + 1][0] + alpha * ws->ds[k + 1][0];
+            real_t l = ws->s[k + 1][1] + alpha * ws->ds[k + 1][1];
+            f += cfg->w_s[0] * x * x + cfg->w_s[1] * l * l;
+            if (!bar(p->c[0] * x + p->c[1] * l, ws->zeta_eff, &b, 0, 0)) return BC_REAL_MAX;
+            f += cfg->w_cp * b;
+        }
+    }
+    return bc_isfinite(f) ? f : BC_REAL_MAX;
+}
+
+#define BC_MPC_ITER_HARD_MAX 200  /* compile-time bound on any cap */
+
 void bc_mpc_solve(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t *ws,
                   const real_t s0[BC_NS], const real_t v_prev[BC_NV], int warm,
                   int max_iter, bc_mpc_result_t *res) {
-    int n = p->horizon, nv = 2 * n, it = 0, k, code = BC_MPC_MAXITER;
+    int n = p->horizon, nv = 2 * n, it = 0, k, code = BC_MPC_MAXITER, pass, ls_max;
     real_t f, gn = BC_R(0.0);
-    real_t *v = &ws->v[0][0], *g = &ws->g[0][0], *dv = &ws->dv[0][0], *vt = &ws->vt[0][0];
+    real_t *v = &ws->v[0][0], *g = &ws->g[0][0], *dv = &ws->dv[0][0];
     res->flags = 0u;
     ws->zeta_eff = p->zeta;
+    if (max_iter > BC_MPC_ITER_HARD_MAX) max_iter = BC_MPC_ITER_HARD_MAX;
     if (!bc_isfinite(s0[0]) || !bc_isfinite(s0[1]) || !bc_isfinite(v_prev[0])
         || !bc_isfinite(v_prev[1])) {
         ws->valid = 0;
@@ -392,6 +432,7 @@ void bc_mpc_solve(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t *
         return;
     }
     f = (warm && ws->valid) ? bc_mpc_cost(cfg, p, ws, s0, v_prev, v) : BC_REAL_MAX;
+    ls_max = f < BC_REAL_MAX ? cfg->ls_max_warm : cfg->ls_max;
     if (f >= BC_REAL_MAX) {
         bc_mpc_guess(cfg, p, ws, s0);
         res->flags |= BC_MPC_F_COLD;
@@ -407,9 +448,10 @@ void bc_mpc_solve(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t *
             f = bc_mpc_cost(cfg, p, ws, s0, v_prev, v);
         }
     }
-    for (;;) {
+    /* Invariant at the top of each pass: ws->s holds the states of V, f = f(V). */
+    for (pass = 0; pass <= BC_MPC_ITER_HARD_MAX; pass++) {
         real_t gd, alpha, amax, ft = BC_REAL_MAX, step;
-        int ls, accepted = 0;
+        int ls, accepted = 0, newton_ok = 0;
         if (!bc_isfinite(f) || f >= BC_REAL_MAX) { code = BC_MPC_DIVERGED; break; }
         if (f < cfg->eps_cost) { code = BC_MPC_ZERO_COST; gn = BC_R(0.0); break; }
         bc_mpc_grad(cfg, p, ws, s0, v_prev, v, g);
@@ -418,33 +460,43 @@ void bc_mpc_solve(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t *
         if (gn < cfg->eps_grad) { code = BC_MPC_FOOC; break; }
         if (it >= max_iter) { code = BC_MPC_MAXITER; break; }
         if (cfg->solver == BC_SOLVER_NEWTON) {
-            if (bc_mpc_newton_dir(cfg, p, ws, s0, v_prev, BC_R(0.0)) != BC_OK) {
+            if (bc_mpc_newton_dir(cfg, p, ws, s0, v_prev, BC_R(0.0)) == BC_OK) newton_ok = 1;
+            else {
                 res->flags |= BC_MPC_F_LEVENBERG;
-                if (bc_mpc_newton_dir(cfg, p, ws, s0, v_prev, cfg->lm_lambda * (BC_R(1.0) + gn)) != BC_OK)
-                    for (k = 0; k < nv; k++) dv[k] = -g[k];
+                newton_ok = bc_mpc_newton_dir(cfg, p, ws, s0, v_prev,
+                                              cfg->lm_lambda * (BC_R(1.0) + gn)) == BC_OK;
             }
-        } else {
-            for (k = 0; k < nv; k++) dv[k] = -g[k];
         }
-        gd = bc_la_dot(g, dv, nv);
-        if (!(gd < BC_R(0.0))) { for (k = 0; k < nv; k++) dv[k] = -g[k]; gd = -gn * gn; }
-        /* States of V and their change along dv (dynamics are linear). */
-        {
+        gd = newton_ok ? bc_la_dot(g, dv, nv) : BC_R(0.0);
+        if (!(gd < BC_R(0.0))) {
+            /* Gradient step (NGD, or a failed Newton direction): its state change. */
             real_t zero[BC_NS] = { BC_R(0.0), BC_R(0.0) };
+            for (k = 0; k < nv; k++) dv[k] = -g[k];
+            gd = -gn * gn;
             rollout(p, zero, dv, ws->ds);
-            rollout(p, s0, v, ws->s);
+            newton_ok = 0;
         }
         amax = max_step(p, ws);
-        alpha = cfg->solver == BC_SOLVER_NEWTON ? BC_R(1.0) : cfg->ngd_alpha0;
+        alpha = newton_ok ? BC_R(1.0) : (cfg->solver == BC_SOLVER_NEWTON ? BC_R(1.0) / gn
+                                                                        : cfg->ngd_alpha0);
         alpha = bc_min(alpha, cfg->ftb_tau * amax);
-        for (ls = 0; ls < cfg->ls_max; ls++) {
-            for (k = 0; k < nv; k++) vt[k] = v[k] + alpha * dv[k];
-            ft = bc_mpc_cost(cfg, p, ws, s0, v_prev, vt);
-            if (ft < BC_REAL_MAX && ft <= f + cfg->ls_c1 * alpha * gd) { accepted = 1; break; }
+        for (ls = 0; ls < ls_max; ls++) {
+            ft = cost_along(cfg, p, ws, v_prev, alpha);
+            /* Armijo, with the cost's round-off allowed for: in float32 near the optimum
+             * the predicted decrease is below the noise of f, and backtracking on noise
+             * only burns the tick. */
+            if (ft < BC_REAL_MAX && ft <= f + cfg->ls_c1 * alpha * gd + BC_R(8.0) * BC_EPS * f) {
+                accepted = 1;
+                break;
+            }
             alpha *= cfg->ls_beta;
         }
         if (!accepted) { code = BC_MPC_ZERO_CHANGE; break; }
-        for (k = 0; k < nv; k++) v[k] = vt[k];
+        for (k = 0; k < nv; k++) v[k] += alpha * dv[k];
+        for (k = 1; k <= n; k++) {
+            ws->s[k][0] += alpha * ws->ds[k][0];
+            ws->s[k][1] += alpha * ws->ds[k][1];
+        }
         it++;
         step = alpha * norm2(dv, nv);
         /* No change: a step below the threshold, or a decrease lost in round-off. */
@@ -457,8 +509,6 @@ void bc_mpc_solve(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t *
         }
         f = ft;
     }
-    /* ws->s must describe the returned V. */
-    if (code != BC_MPC_DIVERGED) (void)bc_mpc_cost(cfg, p, ws, s0, v_prev, v);
     res->code = code;
     res->iters = it;
     res->cost = f;

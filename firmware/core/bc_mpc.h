@@ -44,7 +44,9 @@ typedef struct {
     real_t eps_step;       /* zero-change break on ||step||_2 */
     real_t ls_beta;        /* backtracking factor */
     real_t ls_c1;          /* Armijo constant */
-    int ls_max;            /* backtracking steps at most */
+    int ls_max;            /* backtracking trials at most, cold solve */
+    int ls_max_warm;       /* backtracking trials at most, warm (per-tick) solve: the
+                            * WCET bound is cap x (one Newton step + ls_max_warm costs) */
     real_t ftb_tau;        /* fraction to the boundary, < 1 */
     real_t ngd_alpha0;     /* NGD initial step */
     real_t lm_lambda;      /* Levenberg damping added on a failed pivot */
@@ -79,7 +81,6 @@ typedef struct {
     real_t ds[BC_P_MAX + 1][BC_NS]; /* state change along dv */
     real_t kfb[BC_P_MAX][BC_NV][4]; /* Riccati feedback on z = [ds, dv_prev] */
     real_t kff[BC_P_MAX][BC_NV];    /* Riccati feed-forward */
-    real_t vt[BC_P_MAX][BC_NV];     /* trial iterate */
     real_t zeta_eff;                /* capture bound in use (relaxed if flagged) */
     int valid;                      /* v holds a previous solution */
 } bc_mpc_ws_t;

@@ -61,6 +61,11 @@ typedef enum {
 
 const char *bc_err_str(int err);
 
+/* Natural log for x > 0 with a fixed, short instruction count (no libm call): exponent
+ * split plus an atanh series on [sqrt(1/2), sqrt(2)); error within a few ulp. Inputs
+ * <= 1e-30 (or NaN) are treated as 1e-30. */
+real_t bc_log_fast(real_t x);
+
 #define BC_NQ 3   /* joints: ankle, knee, hip */
 #define BC_NS 2   /* ALIP state [x_c (m), L (kg m^2/s)] */
 #define BC_NV 2   /* MPC input [L_c (kg m^2/s), u_a (N m)] */
