@@ -76,7 +76,8 @@ class HilOptions:
     lcm_url: str = LCM_URL
     channel_prefix: str = "TPM_"
     can_if: str = "vcan0"
-    timeout_ms: float = 250.0              # lock-step wait for one command
+    timeout_ms: float | None = None        # lock-step wait for one command; None: 250 ms
+                                           # on LCM, 2 s on CAN (QEMU TCG stalls)
     motor_timeout_ms: float = 20.0         # drivers hold the last torque this long, then 0
     start_timeout_s: float = 20.0          # firmware start-up (the VM is slow)
     faults: Faults = field(default_factory=Faults)
@@ -284,6 +285,8 @@ def make_transport(name: str, settings: ControllerSettings | None = None,
     """The "lcm" or "can" HIL transport (runner.make_transport calls this)."""
     settings = settings or ControllerSettings()
     opts = opts or HilOptions()
+    if opts.timeout_ms is None:
+        opts.timeout_ms = 250.0 if name == "lcm" else 2000.0
     if name == "lcm":
         from .hil_lcm import LcmTransport
         return LcmTransport(settings, opts)
@@ -310,8 +313,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--lcm-url", default=LCM_URL)
     ap.add_argument("--can-if", default="vcan0")
-    ap.add_argument("--timeout-ms", type=float, default=250.0,
-                    help="lock-step: longest wait for one command")
+    ap.add_argument("--timeout-ms", type=float, default=None,
+                    help="lock-step: longest wait for one command (default 250 on LCM, "
+                         "2000 on CAN)")
     ap.add_argument("--motor-timeout-ms", type=float, default=20.0)
     ap.add_argument("--drop", type=float, default=0.0, metavar="RATE")
     ap.add_argument("--duplicate", type=float, default=0.0, metavar="RATE")

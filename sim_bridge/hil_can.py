@@ -69,6 +69,7 @@ class CanTransport:
         self.frozen: tuple[np.ndarray, np.ndarray] | None = None
         self.killed_at: float | None = None
         self.timeouts = self.holds = self.zero_ticks = self.steps = 0
+        self.late = 0                            # lock-step: command frames after a timeout
         self.rx = dict(cmd=0, enter=0, exit=0, zero=0, status=0, bad_dlc=0, bad_cmd=0,
                        other=0)
         self.reply_sent_at = np.full(3, np.nan)
@@ -162,6 +163,10 @@ class CanTransport:
             return
         c = self.m_cmd[fid].decode(data, decode_choices=False)
         self.rx["cmd"] += 1
+        if fid == 1:
+            # The master commands motors 1, 2, 3 in order: motor 1 opens a new set, so the
+            # tail of a late set can never be mixed into the next one.
+            self.new_cmd[:] = False
         if not np.isnan(self.reply_sent_at[m]):
             self.rtt_us.append((time.perf_counter() - self.reply_sent_at[m]) * 1e6)
             self.reply_sent_at[m] = np.nan
@@ -247,6 +252,11 @@ class CanTransport:
                     self.pending_reply[m] = False
             fresh = bool(self.new_cmd.all())
         else:
+            # Commands that came after the last wait timed out belong to an older step.
+            while (f := self.bus.recv(0)) is not None:
+                self._on_frame(f, now_ms)
+            self.late += int(self.new_cmd.sum())
+            self.new_cmd[:] = False
             self._send_ref(inp)
             for m in range(3):
                 self._reply(m)
@@ -278,7 +288,7 @@ class CanTransport:
         rep: dict[str, Any] = {
             "transport": "can", "mode": self.opts.mode, "can_if": self.opts.can_if,
             "steps": self.steps, "lockstep_timeouts": self.timeouts,
-            "timeout_ms": self.opts.timeout_ms,
+            "timeout_ms": self.opts.timeout_ms, "late_command_frames": self.late,
             "stale_command_holds": self.holds, "zero_torque_ticks": self.zero_ticks,
             "motor_timeout_ms": self.opts.motor_timeout_ms,
             "reply_to_command_us": percentiles(self.rtt_us),

@@ -48,6 +48,10 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->fall_ticks_max = 50;
     c->fall_cp_max = BC_R(0.3);
     c->kd_damp = BC_R(20.0);
+    c->ref_omega = BC_R(6.0);      /* settles a step in about 1 s */
+    c->ref_acc_max = BC_R(2.0);
+    c->ref_th_acc_max = BC_R(10.0);
+    c->mpc_z_tol = BC_R(0.002);
 }
 
 int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
@@ -65,6 +69,8 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
     for (i = 0; i < BC_NQ; i++) { c->q[i] = BC_R(0.0); c->qd[i] = BC_R(0.0); c->tau[i] = BC_R(0.0); }
     c->h_ref = BC_R(0.9);
     c->th_ref = BC_PI_2;
+    c->ref_init = 0;
+    for (i = 0; i < 3; i++) { c->hf[i] = BC_R(0.0); c->tf[i] = BC_R(0.0); }
     c->s[0] = c->s[1] = BC_R(0.0);
     c->tick_count = 0;
     c->fail_streak = c->sat_streak = c->fall_streak = 0;
@@ -127,6 +133,15 @@ static int check_input(const bc_ctrl_t *c, const bc_input_t *in) {
     return BC_REJ_NONE;
 }
 
+/* One step of the critically damped reference filter x_dd = w^2 (r - x) - 2 w x_d,
+ * |x_dd| <= amax, semi-implicit Euler over dt (s). */
+static void ref_filter(real_t f[3], real_t r, real_t w, real_t amax, real_t dt) {
+    real_t a = bc_clamp(w * w * (r - f[0]) - BC_R(2.0) * w * f[1], -amax, amax);
+    f[2] = a;
+    f[1] += a * dt;
+    f[0] += f[1] * dt;
+}
+
 static void damping(const bc_ctrl_t *c, real_t tau[BC_NQ]) {
     int i;
     for (i = 0; i < BC_NQ; i++) tau[i] = -c->cfg->kd_damp * c->qd[i];
@@ -161,12 +176,22 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
     c->th_ref = in->th_ref;
     bc_model_eval(&c->cfg->model, c->q, c->qd, &c->kin);
     bc_alip_from_kin(&c->kin, c->s);
+    if (c->mode != BC_MODE_BALANCE || !c->ref_init) {
+        /* (Re)start the filtered references from the measured posture. */
+        c->hf[0] = c->kin.com[1]; c->hf[1] = c->kin.comd[1]; c->hf[2] = BC_R(0.0);
+        c->tf[0] = c->kin.th[2]; c->tf[1] = c->kin.thd[2]; c->tf[2] = BC_R(0.0);
+        c->ref_init = 1;
+    } else {
+        real_t dt = (real_t)c->cfg->tick_us * BC_R(1e-6);
+        ref_filter(c->hf, c->h_ref, c->cfg->ref_omega, c->cfg->ref_acc_max, dt);
+        ref_filter(c->tf, c->th_ref, c->cfg->ref_omega, c->cfg->ref_th_acc_max, dt);
+    }
     /* seqlock write: odd while the snapshot is inconsistent */
     seq = c->snap_seq;
     c->snap_seq = seq + 1u;
     BC_BARRIER();
     c->snap.s[0] = c->s[0]; c->snap.s[1] = c->s[1];
-    c->snap.h_ref = c->h_ref;
+    c->snap.h_ref = c->hf[0];
     c->snap.t_us = in->t_us;
     c->snap.valid = 1;
     BC_BARRIER();
@@ -191,8 +216,8 @@ void bc_ctrl_mpc_step(bc_ctrl_t *c) {
     }
     if (!ok || !snap.valid) return;
     BC_MARK(mpc_begin);
-    if (snap.h_ref != c->prob_h) {
-        /* New height: rebuild the prediction (cheap: closed form). */
+    if (bc_fabs(snap.h_ref - c->prob_h) > cfg->mpc_z_tol) {
+        /* The height moved: rebuild the prediction (cheap: closed form). */
         if (bc_mpc_setup(&cfg->mpc, bc_model_total_mass(&cfg->model), cfg->model.g, snap.h_ref,
                          &c->prob) == BC_OK)
             c->prob_h = snap.h_ref;
@@ -239,8 +264,8 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
     if (c->mode == BC_MODE_BALANCE && fresh) {
         bc_idqp_ref_t ref;
         real_t cp;
-        ref.h_ref = c->h_ref;
-        ref.th_ref = c->th_ref;
+        ref.h_ref = c->hf[0]; ref.hd_ref = c->hf[1]; ref.hdd_ref = c->hf[2];
+        ref.th_ref = c->tf[0]; ref.thd_ref = c->tf[1]; ref.thdd_ref = c->tf[2];
         ref.lc_ref = pl->v0[0];
         ref.lc_rate = (pl->v1[0] - pl->v0[0]) / cfg->mpc.dt;
         ref.ua_ref = pl->v0[1];

@@ -62,6 +62,10 @@ typedef struct {
     int fall_ticks_max;      /* consecutive ticks with the capture point out */
     real_t fall_cp_max;      /* |capture point| limit (m) */
     real_t kd_damp;          /* damping in STANDBY/FAULT (N m s/rad) */
+    real_t ref_omega;        /* reference filter bandwidth (rad/s), critically damped */
+    real_t ref_acc_max;      /* |h_dd| of the filtered height reference (m/s^2) */
+    real_t ref_th_acc_max;   /* |th_dd| of the filtered torso reference (rad/s^2) */
+    real_t mpc_z_tol;        /* rebuild the MPC prediction when z moves this far (m) */
 } bc_ctrl_cfg_t;
 
 void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c);
@@ -109,7 +113,13 @@ typedef struct {
     uint32_t last_seq, last_t_us, last_new_t_us;
     int have_input;
     real_t q[BC_NQ], qd[BC_NQ];      /* last valid sample */
-    real_t h_ref, th_ref;
+    real_t h_ref, th_ref;            /* references as received */
+    /* Filtered references (2nd order, critically damped, acceleration-limited), started
+     * from the measured height and torso angle on entering BALANCE: a step in h_ref
+     * becomes a smooth move the foot can carry, instead of a z_dd demand beyond g. */
+    real_t hf[3];                    /* height: value (m), rate (m/s), accel (m/s^2) */
+    real_t tf[3];                    /* torso angle: rad, rad/s, rad/s^2 */
+    int ref_init;
     bc_kin_t kin;
     real_t s[BC_NS];
     real_t tau[BC_NQ];               /* last output */

@@ -50,9 +50,10 @@ void bc_idqp_solve(const bc_idqp_cfg_t *cfg, const bc_model_t *model, const bc_k
     qp->n = BC_NQ;
     for (i = 0; i < BC_NQ * BC_NQ; i++) qp->G[i] = BC_R(0.0);
     for (i = 0; i < BC_NQ; i++) qp->g[i] = BC_R(0.0);
-    add_task(qp, k->jc[1], k->jcdqd[1]
-             - (cfg->kp_h * (ref->h_ref - k->com[1]) - cfg->kd_h * k->comd[1]), cfg->w_h);
-    add_task(qp, ones, -(cfg->kp_t * (ref->th_ref - k->th[2]) - cfg->kd_t * k->thd[2]), cfg->w_t);
+    add_task(qp, k->jc[1], k->jcdqd[1] - (ref->hdd_ref + cfg->kp_h * (ref->h_ref - k->com[1])
+             + cfg->kd_h * (ref->hd_ref - k->comd[1])), cfg->w_h);
+    add_task(qp, ones, -(ref->thdd_ref + cfg->kp_t * (ref->th_ref - k->th[2])
+             + cfg->kd_t * (ref->thd_ref - k->thd[2])), cfg->w_t);
     add_task(qp, k->al, k->aldqd - (cfg->k_l * (ref->lc_ref - k->lc) + ref->lc_rate), cfg->w_l);
     add_task(qp, k->d[0], k->h[0] + ref->ua_ref, cfg->w_ua);
     for (i = 0; i < BC_NQ; i++) add_task(qp, k->d[i], k->h[i] - ref->u_prev[i], cfg->w_du);

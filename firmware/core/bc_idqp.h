@@ -1,8 +1,8 @@
 /* Inverse dynamics as a small dense QP (SPEC section 5). Variables x = qdd (3); the TPM
  * is fully actuated, so the torques are u = D(q) qdd + H(q, qd).
  * Tasks (weighted least squares on task accelerations):
- *   COM height  z_dd      = kp_h (h_ref - z) - kd_h z_d
- *   torso angle th3_dd    = kp_t (th_ref - th3) - kd_t th3_d
+ *   COM height  z_dd      = hdd_ref + kp_h (h_ref - z) + kd_h (hd_ref - z_d)
+ *   torso angle th3_dd    = thdd_ref + kp_t (th_ref - th3) + kd_t (thd_ref - th3_d)
  *   centroidal  Lc_dot    = k_l (Lc_mpc - Lc) + Lc_rate_mpc
  *   ankle       tau_ankle = -u_a_mpc     (u_a is about +y, tau is CCW)
  * plus w_du ||u - u_prev||^2 (no torque-magnitude term, so no steady-state bias).
@@ -35,7 +35,9 @@ void bc_idqp_cfg_default(bc_idqp_cfg_t *c);
 
 typedef struct {
     real_t h_ref;           /* COM height reference (m) */
+    real_t hd_ref, hdd_ref; /* its rate (m/s) and acceleration (m/s^2) */
     real_t th_ref;          /* torso absolute angle reference (rad) */
+    real_t thd_ref, thdd_ref; /* its rate (rad/s) and acceleration (rad/s^2) */
     real_t lc_ref;          /* planned L_c (kg m^2/s) */
     real_t lc_rate;         /* planned dL_c/dt (kg m^2/s^2) */
     real_t ua_ref;          /* planned ankle torque about +y (N m) */

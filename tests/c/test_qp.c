@@ -87,6 +87,7 @@ static void test_idqp_kkt(void) {
         bc_model_eval(&m, q, qd, &k);
         ref.h_ref = BC_R(0.9); ref.th_ref = BC_R(1.5707963); ref.lc_ref = BC_R(0.0);
         ref.lc_rate = BC_R(0.0); ref.ua_ref = (real_t)bc_test_uniform(&seed, -30.0, 30.0);
+        ref.hd_ref = ref.hdd_ref = ref.thd_ref = ref.thdd_ref = BC_R(0.0);
         for (i = 0; i < 3; i++) ref.u_prev[i] = k.h[i];
         bc_idqp_solve(&cfg, &m, &k, q, qd, &ref, &qp, &o);
         BC_CHECK(o.err == BC_OK);

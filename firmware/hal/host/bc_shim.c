@@ -210,6 +210,7 @@ int bc_shim_idqp(const double *q, const double *qd, const double *refs, double *
     for (i = 0; i < BC_NQ; i++) { rq[i] = (real_t)q[i]; rqd[i] = (real_t)qd[i]; }
     bc_model_eval(&m, rq, rqd, &k);
     ref.h_ref = (real_t)refs[0]; ref.th_ref = (real_t)refs[1]; ref.lc_ref = (real_t)refs[2];
+    ref.hd_ref = ref.hdd_ref = ref.thd_ref = ref.thdd_ref = BC_R(0.0);
     ref.lc_rate = (real_t)refs[3]; ref.ua_ref = (real_t)refs[4];
     for (i = 0; i < BC_NQ; i++) ref.u_prev[i] = (real_t)refs[5 + i];
     bc_idqp_solve(&cfg, &m, &k, rq, rqd, &ref, &qp, &o);
