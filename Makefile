@@ -74,7 +74,7 @@ test-py: setup core
 -include mk/*.mk
 
 # Targets of areas in progress (their fragments exist; not yet passing on a clean clone).
-PENDING_TARGETS := test-bench hil-lcm hil-can test-hil
+PENDING_TARGETS := hil-lcm hil-can test-hil
 test: setup test-c test-core-objs test-py $(filter-out $(PENDING_TARGETS),$(TEST_TARGETS))
 	@echo "make test: all passed"
 
