@@ -8,8 +8,11 @@ void bc_idqp_cfg_default(bc_idqp_cfg_t *c) {
     c->w_l = BC_R(0.1); c->w_ua = BC_R(1.0);
     c->w_du = BC_R(1e-4);
     c->tau_max = BC_R(250.0);
-    c->mu = BC_R(0.7);
-    c->d_foot = BC_R(0.09);
+    /* Margins below the real foot (mu 0.8, d_max 0.1 m) cover the bench's measurement of
+     * f over a 1 ms step against the model's instant value. A 10 % CoP margin (0.09 m)
+     * lost 18 % of RIST starts whose capture point sits near the toe; 2 % keeps them. */
+    c->mu = BC_R(0.78);
+    c->d_foot = BC_R(0.098);
     c->fz_min = BC_R(40.0);
     c->q_min[0] = BC_R(0.2);  c->q_max[0] = BC_R(1.8);
     c->q_min[1] = BC_R(0.2);  c->q_max[1] = BC_R(2.6);

@@ -45,6 +45,12 @@ int bc_shim_set(void *mem, const char *name, double value) {
     else if (!strcmp(name, "w_s1")) s->cfg.mpc.w_s[1] = v;
     else if (!strcmp(name, "w_d0")) s->cfg.mpc.w_d[0] = v;
     else if (!strcmp(name, "w_cp")) s->cfg.mpc.w_cp = v;
+    else if (!strcmp(name, "d_foot")) s->cfg.idqp.d_foot = v;
+    else if (!strcmp(name, "mu")) s->cfg.idqp.mu = v;
+    else if (!strcmp(name, "fz_min")) s->cfg.idqp.fz_min = v;
+    else if (!strcmp(name, "ref_omega")) s->cfg.ref_omega = v;
+    else if (!strcmp(name, "ref_acc_max")) s->cfg.ref_acc_max = v;
+    else if (!strcmp(name, "fall_cp_max")) s->cfg.fall_cp_max = v;
     else if (!strcmp(name, "iters")) s->cfg.mpc_iters_tick = (int)value;
     else return -1;
     return bc_ctrl_init(&s->ctrl, &s->cfg);
