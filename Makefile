@@ -64,8 +64,7 @@ test-c: $(BUILD)/host/float/bc_tests $(BUILD)/host/double/bc_tests
 test-core-objs: $(BUILD)/obj/float/.done $(BUILD)/obj/double/.done setup
 	$(PY) tools/check_core_objects.py $(BUILD)/obj/float $(BUILD)/obj/double
 
-# Python suites that are part of `make test`. Areas still being built add theirs here
-# when they pass on a clean clone (see PENDING_TARGETS).
+# Python suites run by test-py; the feature areas run their own suites from mk/*.mk.
 PY_TESTS := test_baselines test_plant test_scenario test_core_ref \
             test_bad_input test_qemu_plugin
 test-py: setup core
@@ -73,9 +72,7 @@ test-py: setup core
 
 -include mk/*.mk
 
-# Targets of areas in progress (their fragments exist; not yet passing on a clean clone).
-PENDING_TARGETS := hil-lcm hil-can test-hil
-test: setup test-c test-core-objs test-py $(filter-out $(PENDING_TARGETS),$(TEST_TARGETS))
+test: setup test-c test-core-objs test-py $(TEST_TARGETS)
 	@echo "make test: all passed"
 
 clean:

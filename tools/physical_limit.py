@@ -9,8 +9,9 @@ Transcription (see docs/physical_limit.md): the joint accelerations a_k at N + 1
 are decision variables and are linear in time between nodes, so q and qd integrate
 exactly (v_{k+1} = v_k + h (a_k + a_{k+1}) / 2, q_{k+1} = q_k + h v_k + h^2 (2 a_k +
 a_{k+1}) / 6). Torques follow by inverse dynamics tau = D a + H and the ground reaction
-f = m (Jc a + Jcdot qd + g z_hat); all constraints are imposed at every node and
-re-checked at the interval midpoints afterwards. J itself is a decision variable;
+f = m (Jc a + Jcdot qd + g z_hat); all constraints are imposed at every node and at the
+interval midpoints (n_sub = 2), and re-checked numerically afterwards, also half-way
+between the constrained points. J itself is a decision variable;
 IPOPT maximises it after a continuation of feasibility solves over a ramp of fixed J.
 
 Usage: python tools/physical_limit.py [--direction both|pos|neg] [--N 200] [--json OUT]
@@ -43,7 +44,7 @@ class LimitConfig:
     unilateral: bool = True  # f_z >= 0, friction cone, CoP in foot; False: pitfall variant
     terminal_nominal: bool = True  # False: pitfall variant, end at rest in any posture
     ground_margin_m: float = 0.0  # knee, hip and head heights >= this [m]
-    mid_constraints: bool = True  # also impose the path constraints at interval midpoints
+    n_sub: int = 2  # constrained points per interval: 1 nodes only, 2 + midpoints, 4 quarters
     reg_weight: float = 1e-6  # weight of the acceleration regulariser (makes the NLP regular)
     ramp: tuple[float, ...] = (0.5, 1.0)  # continuation, x ankle-strategy bound
     max_iter: int = 3000
@@ -82,17 +83,14 @@ def ankle_strategy_bound(p: TpmParams | None = None) -> float:
 
 
 def interp_state(q0, v0, a0, a1, h: float, s: float):
-    """State at time s in [0, h] of an interval with linear acceleration a0 -> a1."""
+    """State at time s in [0, h] of an interval with linear acceleration a0 -> a1.
+
+    Works element-wise on numpy arrays and column-wise on CasADi matrices."""
     da = (a1 - a0) / h
     a = a0 + s * da
     v = v0 + s * a0 + s * s / 2 * da
     q = q0 + s * v0 + s * s / 2 * a0 + s ** 3 / 6 * da
     return q, v, a
-
-
-def midpoint_states(q0, v0, a0, a1, h: float):
-    """Interval midpoint states (works column-wise on CasADi matrices or numpy arrays)."""
-    return interp_state(q0, v0, a0, a1, h, h / 2)
 
 
 def path_constraints(mdl: TpmModel, q, qd, qdd, unilateral: bool = True):
@@ -176,11 +174,12 @@ class LimitProblem:
         g.append(ca.vec(G))
         lbg.extend([-ca.inf] * G.numel())
         ubg.extend(np.tile(gp_ub, N + 1).tolist())
-        if cfg.mid_constraints:
-            # Same constraints at the interval midpoints of the exact trajectory: with
-            # node-only constraints IPOPT chatters between nodes (measured: N = 60 gave
-            # 7 kN friction violations half-way between nodes).
-            Qm, Vm, Am = midpoint_states(Q[:, :-1], V[:, :-1], A[:, :-1], A[:, 1:], h)
+        for j in range(1, cfg.n_sub):
+            # Same constraints inside the intervals, on the exact trajectory: with node-only
+            # constraints IPOPT chatters between nodes (measured: N = 60 gave 7 kN friction
+            # violations half-way between nodes and a meaningless "limit" of 77 / 98 N s).
+            Qm, Vm, Am = interp_state(Q[:, :-1], V[:, :-1], A[:, :-1], A[:, 1:], h,
+                                      h * j / cfg.n_sub)
             Gm = path_fun.map(N)(Qm, Vm, Am)
             g.append(ca.vec(Gm))
             lbg.extend([-ca.inf] * Gm.numel())
@@ -283,9 +282,10 @@ class CheckReport:
     """Numerical re-check of a trajectory (independent numpy evaluation of the model)."""
 
     max_violation_nodes: float  # largest constraint violation at the nodes (SI units)
-    max_violation_mid: float  # same at the interval midpoints (interpolated trajectory)
-    worst_label_mid: str
-    max_violation_quarter: float  # same at the (never constrained) quarter points
+    max_violation_sub: float  # same at the constrained points inside the intervals
+    worst_label_sub: str
+    max_violation_between: float  # same half-way between constrained points (unconstrained)
+    worst_label_between: str
     max_defect: float  # largest dynamics-defect residual
     initial_error: float  # |q0 - q_nom| + |qd0 - J dv|
     terminal_error: float  # |qN - q_nom| + |qdN|
@@ -297,7 +297,8 @@ class CheckReport:
 
 def check_trajectory(res: LimitResult, cfg: LimitConfig, p: TpmParams | None = None,
                      ) -> CheckReport:
-    """Re-evaluate all constraints numerically at the nodes and at interval midpoints."""
+    """Re-evaluate all constraints numerically at the nodes, at the constrained points
+    inside the intervals and half-way between constrained points."""
     mdl = build_model(p)
     p = mdl.p
     qn = nominal_stance(p)
@@ -313,14 +314,12 @@ def check_trajectory(res: LimitResult, cfg: LimitConfig, p: TpmParams | None = N
 
     vn = [viol(Q[k], V[k], A[k]) for k in range(len(Q))]
     # Midpoints of the exact piecewise-linear-acceleration trajectory.
-    mids = []
-    for k in range(res.n_intervals):
-        mids.append(viol(*midpoint_states(Q[k], V[k], A[k], A[k + 1], h)))
-    # Quarter points are never constrained: they show what happens between constraints.
-    quarters = []
-    for k in range(res.n_intervals):
-        for s in (0.25 * h, 0.75 * h):
-            quarters.append(viol(*interp_state(Q[k], V[k], A[k], A[k + 1], h, s))[0])
+    ns = cfg.n_sub
+    sub = [viol(*interp_state(Q[k], V[k], A[k], A[k + 1], h, h * j / ns))
+           for k in range(res.n_intervals) for j in range(1, ns)] or [(0.0, "-", None)]
+    # Points half-way between constrained ones show what happens where nothing is imposed.
+    betw = [viol(*interp_state(Q[k], V[k], A[k], A[k + 1], h, h * (j + 0.5) / ns))
+            for k in range(res.n_intervals) for j in range(ns)]
     defect_v = V[1:] - V[:-1] - h / 2 * (A[:-1] + A[1:])
     defect_q = Q[1:] - Q[:-1] - h * V[:-1] - h * h / 6 * (2 * A[:-1] + A[1:])
     dv = impulse_velocity(mdl, qn, float(res.direction)) * res.impulse_ns
@@ -333,11 +332,12 @@ def check_trajectory(res: LimitResult, cfg: LimitConfig, p: TpmParams | None = N
     taus = np.array([np.array(mdl.tau_id(Q[k], V[k], A[k])).ravel() for k in range(len(Q))])
     fz = np.array([float(mdl.grf(Q[k], V[k], A[k])[1]) for k in range(len(Q))])
     heights = np.array([np.array(mdl.points(Q[k]))[1] for k in range(len(Q))])
-    k_mid = int(np.argmax([m[0] for m in mids]))
+    k_sub = int(np.argmax([m[0] for m in sub]))
+    k_bet = int(np.argmax([m[0] for m in betw]))
     return CheckReport(
         max_violation_nodes=max(v[0] for v in vn),
-        max_violation_mid=mids[k_mid][0], worst_label_mid=mids[k_mid][1],
-        max_violation_quarter=float(max(quarters)),
+        max_violation_sub=sub[k_sub][0], worst_label_sub=sub[k_sub][1],
+        max_violation_between=betw[k_bet][0], worst_label_between=betw[k_bet][1],
         max_defect=float(max(np.abs(defect_v).max(), np.abs(defect_q).max())),
         initial_error=init_err, terminal_error=term_err, joint_limit_violation=jl,
         tau_peak=np.abs(taus).max(axis=0), fz_min=float(fz.min()),
@@ -356,7 +356,7 @@ def _row(name: str, res: LimitResult, chk: CheckReport) -> str:
     tp = "/".join(f"{t:.0f}" for t in chk.tau_peak)
     return (f"{name:<34} {res.impulse_ns:9.3f} {str(res.converged):>5} {res.iterations:6d} "
             f"{res.solve_time_s:8.2f} {chk.max_violation_nodes:9.1e} "
-            f"{chk.max_violation_mid:9.1e} {chk.max_violation_quarter:9.1e} {tp:>13} {chk.fz_min:7.1f} {chk.min_height:6.3f}")
+            f"{chk.max_violation_sub:9.1e} {chk.max_violation_between:9.1e} {tp:>13} {chk.fz_min:7.1f} {chk.min_height:6.3f}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -366,36 +366,44 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="write the summary JSON here")
     ap.add_argument("--pitfalls", action="store_true",
                     help="also solve the two meaningless pitfall variants of SPEC section 9")
+    ap.add_argument("--n-sub", type=int, default=2,
+                    help="constrained points per interval (1 nodes only: chatters, meaningless)")
+    ap.add_argument("--traj", type=Path, default=None,
+                    help="save the optimal trajectories here (.npz: t, q_pos, qd_pos, ...)")
     ap.add_argument("--verbose", action="store_true", help="IPOPT output")
     args = ap.parse_args(argv)
 
-    cfg = LimitConfig(n_intervals=args.N, print_level=5 if args.verbose else 0)
+    cfg = LimitConfig(n_intervals=args.N, n_sub=args.n_sub,
+                      print_level=5 if args.verbose else 0)
     p = TpmParams()
     J_ank = ankle_strategy_bound(p)
     dirs = {"both": [1, -1], "pos": [1], "neg": [-1]}[args.direction]
     print(f"TPM physical push limit: horizon {cfg.horizon_s} s, N = {cfg.n_intervals} "
-          f"intervals, q_nom = {np.round(nominal_stance(p), 5).tolist()} rad")
+          f"intervals, {cfg.n_sub} constrained points each, q_nom = {np.round(nominal_stance(p), 5).tolist()} rad")
     print(f"ankle-strategy bound J = m z omega d_max / h_push = {J_ank:.3f} N s")
     hdr = (f"{'case':<34} {'J [N s]':>9} {'conv':>5} {'iters':>6} {'time[s]':>8} "
-           f"{'viol_node':>9} {'viol_mid':>9} {'viol_qtr':>9} {'|tau|pk N m':>13} {'fz_min':>7} {'z_min':>6}")
+           f"{'viol_node':>9} {'viol_sub':>9} {'viol_betw':>9} {'|tau|pk N m':>13} {'fz_min':>7} {'z_min':>6}")
     print(hdr)
     print("-" * len(hdr))
     summary: dict = {"limit_pos_ns": None, "limit_neg_ns": None,
                      "ankle_strategy_bound_ns": J_ank, "converged": True,
                      "N": cfg.n_intervals, "horizon_s": cfg.horizon_s}
     details: dict = {}
+    trajs: dict = {}
     for d in dirs:
         res, chk = solve_limit(d, cfg, p)
         key = "pos" if d > 0 else "neg"
         print(_row(f"{'+x' if d > 0 else '-x'} push (physical limit)", res, chk))
         summary[f"limit_{key}_ns"] = res.impulse_ns
+        trajs.update({"t": res.t, f"q_{key}": res.q, f"qd_{key}": res.qd,
+                      f"qdd_{key}": res.qdd, f"J_{key}": res.impulse_ns})
         summary["converged"] = bool(summary["converged"] and res.converged)
         details[key] = {"status": res.status, "iterations": res.iterations,
                         "solve_time_s": res.solve_time_s,
                         "max_violation_nodes": chk.max_violation_nodes,
-                        "max_violation_mid": chk.max_violation_mid,
-                        "max_violation_quarter": chk.max_violation_quarter,
-                        "worst_mid": chk.worst_label_mid,
+                        "max_violation_sub": chk.max_violation_sub,
+                        "max_violation_between": chk.max_violation_between,
+                        "worst_between": chk.worst_label_between,
                         "continuation": res.continuation}
     summary["details"] = details
     if args.pitfalls:
@@ -405,13 +413,18 @@ def main(argv: list[str] | None = None) -> int:
                     ("ends crouched (any rest posture)", {"terminal_nominal": False},
                      "no_terminal_stance")]
         for name, kw, key in variants:
-            c2 = LimitConfig(n_intervals=cfg.n_intervals, print_level=cfg.print_level, **kw)
+            c2 = LimitConfig(n_intervals=cfg.n_intervals, n_sub=cfg.n_sub,
+                             print_level=cfg.print_level, **kw)
             for d in dirs:
                 res, chk = solve_limit(d, c2, p)
                 print(_row(f"  {'+x' if d > 0 else '-x'} {name}", res, chk))
                 pit[f"{key}_{'pos' if d > 0 else 'neg'}_ns"] = res.impulse_ns
                 pit[f"{key}_{'pos' if d > 0 else 'neg'}_converged"] = res.converged
         summary["pitfalls_meaningless"] = pit
+    if args.traj is not None:
+        args.traj.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(args.traj, **trajs)
+    summary["n_sub"] = cfg.n_sub
     line = json.dumps(summary)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

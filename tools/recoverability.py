@@ -13,12 +13,14 @@ Three NLPs per seed and horizon (one NLP structure, the relaxations are bounds):
   1. d_req: the smallest foot half-length d (free, other constraints hard) for which a
      trajectory exists. Recoverable iff d_req <= d_max = 0.1 m. Always feasible, so IPOPT
      converges to a (local) minimum; several initial guesses are tried.
-  2. hard: feasibility at d = d_max, warm-started from 1's solution; IPOPT status.
+  2. hard: d = d_max, warm-started from 1's solution, minimising the integral of |qdd|^2
+     (a smooth, effort-like recovery whose strategy is reported); IPOPT status.
   3. slack: if 2 fails, the smallest weighted relaxation of every constraint group
      (d, mu, f_z, torque, joint limits, link heights), which is more trustworthy than an
      IPOPT 'infeasible' status.
-The 10 s horizon is warm-started from the 3 s solution padded with rest, so its d_req is
-never worse than the 3 s one.
+A longer horizon is solved only if the shorter one fails (otherwise holding the stance
+at rest afterwards is feasible; --solve-all solves it anyway). It is warm-started from
+the shorter solution padded with rest, among other starts.
 
 Usage: python tools/recoverability.py --seeds 3 11 13 0 1 2 [--T 3 10] [--N 150]
 N is the number of intervals per 3 s (h = 3 / N s for every horizon). Last line: JSON.
@@ -103,7 +105,8 @@ def capture_info(mom: ca.Function, p: TpmParams, q0, qd0) -> CaptureInfo:
 @dataclass(frozen=True)
 class Config:
     n_per_3s: int = 150  # intervals per 3 s of horizon
-    reg_weight: float = 1e-6  # acceleration regulariser (keeps the NLP regular)
+    reg_weight: float = 1e-6  # acceleration regulariser in the d_req / slack solves
+    hard_reg_weight: float = 1.0  # hard solve: minimum integral of |qdd|^2 (smooth, effort-like)
     max_iter: int = 3000
     tol: float = 1e-8
     print_level: int = 0
@@ -122,8 +125,8 @@ class RecoveryNlp:
 
         S = ca.SX.sym("S", 6)
         Q, V, A = (ca.SX.sym(n, 3, N + 1) for n in "QVA")
-        par = ca.SX.sym("par", 6 + 6)  # q0, qd0, objective weights on S
-        q0, qd0, wS = par[0:3], par[3:6], par[6:12]
+        par = ca.SX.sym("par", 6 + 6 + 1)  # q0, qd0, weights on S, regulariser weight
+        q0, qd0, wS, w_reg = par[0:3], par[3:6], par[6:12], par[12]
 
         g, lbg, ubg = [], [], []
 
@@ -152,7 +155,7 @@ class RecoveryNlp:
             ubg.extend([0.0] * G.numel())
 
         reg = ca.sumsqr(A) * h / (horizon_s * 100.0)
-        obj = ca.dot(wS, S / SIGMA_SCALE) + cfg.reg_weight * reg
+        obj = ca.dot(wS, S / SIGMA_SCALE) + w_reg * reg
         x = ca.vertcat(S, ca.vec(Q), ca.vec(V), ca.vec(A))
         self.nx = x.shape[0]
         opts = {"ipopt.print_level": cfg.print_level, "ipopt.max_iter": cfg.max_iter,
@@ -162,6 +165,7 @@ class RecoveryNlp:
         self.solver = ca.nlpsol("recover", "ipopt",
                                 {"x": x, "f": obj, "g": ca.vertcat(*g), "p": par}, opts)
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
+        self.reg_weight = cfg.reg_weight
 
     def _path(self, q, v, a, s):
         """Path constraints g <= 0 at one node with relaxations s (0: the real problem)."""
@@ -217,8 +221,11 @@ class RecoveryNlp:
         A = np.vstack([A[:-1], np.zeros((n_pad + 1, 3))])  # rest is reached with a = 0
         return self.pack(S, Q, V, A)
 
-    def solve(self, q0, qd0, x0: np.ndarray, free: tuple[str, ...], d_min: float = 0.0):
-        """Solve with the named relaxations free (>= 0; d may go down to d_min - d_max)."""
+    def solve(self, q0, qd0, x0: np.ndarray, free: tuple[str, ...], d_min: float = 0.0,
+              w_reg: float | None = None):
+        """Solve with the named relaxations free (>= 0; d may go down to d_min - d_max).
+
+        w_reg weights the acceleration regulariser (default: Config.reg_weight, tiny)."""
         lbx = np.full(self.nx, -np.inf)
         ubx = np.full(self.nx, np.inf)
         n = 3 * (self.N + 1)
@@ -235,7 +242,8 @@ class RecoveryNlp:
         x0 = np.clip(x0, lbx, ubx)
         t0 = time.perf_counter()
         sol = self.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg,
-                          p=np.concatenate([q0, qd0, w]))
+                          p=np.concatenate([q0, qd0, w, [self.reg_weight if w_reg is None
+                                                         else w_reg]]))
         st = self.solver.stats()
         return (np.array(sol["x"]).ravel(), st["return_status"], int(st["iter_count"]),
                 time.perf_counter() - t0)
@@ -345,7 +353,7 @@ class HorizonResult:
 
 
 def solve_horizon(nlp: RecoveryNlp, mom, q0, qd0, starts: list[tuple[str, np.ndarray]],
-                  ) -> HorizonResult:
+                  hard_w: float = 1.0) -> HorizonResult:
     """d_req from each start, hard feasibility from the best, slack if that fails."""
     p = nlp.p
     t_total = 0.0
@@ -362,7 +370,7 @@ def solve_horizon(nlp: RecoveryNlp, mom, q0, qd0, starts: list[tuple[str, np.nda
     if best is None:  # no start converged: keep the last point as a warm start
         best = (math.inf, runs[-1][2], xs)
     d_req, d_st, x_d = best
-    xh, hst, hit, dt = nlp.solve(q0, qd0, x_d, ())
+    xh, hst, hit, dt = nlp.solve(q0, qd0, x_d, (), w_reg=hard_w)
     t_total += dt
     chk, strat = check_and_describe(nlp, mom, xh, q0, qd0)
     ok = hst in ("Solve_Succeeded", "Solved_To_Acceptable_Level") and max(
@@ -488,7 +496,7 @@ def main(argv: list[str] | None = None) -> int:
                       ("blend2.0", nlp.blend_guess(q0, qd0, min(2.0, 0.8 * nlp.T)))]
             if prev is not None:
                 starts.insert(0, ("padded", nlp.padded_guess(prev[0], prev[1].x)))
-            r = solve_horizon(nlp, mom, q0, qd0, starts)
+            r = solve_horizon(nlp, mom, q0, qd0, starts, cfg.hard_reg_weight)
             prev = (nlp, r)
             if args.mujoco and r.recoverable:
                 src = "d_req" if r.d_req_m < p.d_max - 0.005 else "hard"

@@ -161,10 +161,11 @@ def test_coarse_limit(coarse_solution):
 
 def test_coarse_trajectory_feasible(coarse_solution):
     """Independent numpy re-check at the collocation points (nodes and midpoints)."""
+    assert cfg.n_sub == 2
     cfg, res, chk = coarse_solution
     tol = 1e-5  # N, N m, m, rad: IPOPT's constraint tolerance is 1e-8
     assert chk.max_violation_nodes < tol
-    assert chk.max_violation_mid < tol
+    assert chk.max_violation_sub < tol
     assert chk.max_defect < 1e-8
     assert chk.initial_error < 1e-8 and chk.terminal_error < 1e-8
     assert chk.joint_limit_violation < 1e-6
