@@ -26,8 +26,6 @@ CROSS_PREC_f64 := $(PREC_double)
 CROSS_CFLAGS   := -std=c99 -Wall -Wextra -Werror -Wdouble-promotion -Os -fno-math-errno \
   -ffunction-sections -fdata-sections -fstack-usage -fcallgraph-info=su -g -MMD -MP
 # Core objects see only the core's headers; board, HAL and test code see everything.
-# HAL first, so that tools/ and tests/ get the real marker functions of bc_marks.h
-# (a core file's own directory is searched first, so the core keeps its header).
 CROSS_INC_ALL  := -Ifirmware/hal/cortexm -Ifirmware/board $(CORE_INC) -Itests/c
 
 cross_cpu   = $(CROSS_CPU_$(word 1,$(subst -, ,$1)))

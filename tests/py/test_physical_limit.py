@@ -161,8 +161,8 @@ def test_coarse_limit(coarse_solution):
 
 def test_coarse_trajectory_feasible(coarse_solution):
     """Independent numpy re-check at the collocation points (nodes and midpoints)."""
-    assert cfg.n_sub == 2
     cfg, res, chk = coarse_solution
+    assert cfg.n_sub == 2
     tol = 1e-5  # N, N m, m, rad: IPOPT's constraint tolerance is 1e-8
     assert chk.max_violation_nodes < tol
     assert chk.max_violation_sub < tol
@@ -171,7 +171,40 @@ def test_coarse_trajectory_feasible(coarse_solution):
     assert chk.joint_limit_violation < 1e-6
     assert np.all(chk.tau_peak <= 250.0 + tol)
     assert chk.fz_min >= -tol and chk.min_height >= -tol
-    # The impulse jump: only from rest at the nominal stance.
     p = TpmParams()
     assert np.all(res.q >= np.array(p.q_min) - 1e-6)
     assert np.all(res.q <= np.array(p.q_max) + 1e-6)
+
+
+def test_coarse_torques_by_mujoco(coarse_solution):
+    """Node torques and CoP of the optimal trajectory re-derived with MuJoCo alone:
+    tau by inverse dynamics, f_z = m (Jc a + Jcdot v + g)_z with MuJoCo's subtree-COM
+    Jacobian (Jcdot v by a central difference along v)."""
+    if not MODEL_XML.exists():
+        pytest.skip(f"{MODEL_XML.relative_to(ROOT)} does not exist: no MuJoCo re-check")
+    try:
+        import mujoco
+    except ImportError:
+        pytest.skip("python package mujoco not installed: no MuJoCo re-check")
+    _cfg, res, _chk = coarse_solution
+    m = mujoco.MjModel.from_xml_path(str(MODEL_XML))
+    d = mujoco.MjData(m)
+    p = TpmParams()
+    body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "shank")  # subtree = robot
+
+    def jac_com(q):
+        d.qpos[:] = q
+        mujoco.mj_forward(m, d)
+        jc = np.zeros((3, m.nv))
+        mujoco.mj_jacSubtreeCom(m, d, jc, body)
+        return jc
+
+    eps = 1e-6
+    for q, v, a in zip(res.q, res.qd, res.qdd):
+        jdv = (jac_com(q + eps * v) - jac_com(q - eps * v)) @ v / (2 * eps)
+        fz = p.m_total * ((jac_com(q) @ a)[2] + jdv[2] + p.g)
+        d.qpos[:], d.qvel[:], d.qacc[:] = q, v, a
+        mujoco.mj_inverse(m, d)
+        tau = d.qfrc_inverse.copy()
+        assert np.all(np.abs(tau) <= p.tau_max + 1e-4), tau
+        assert fz >= -1e-3 and abs(tau[0]) <= p.d_max * fz + 1e-3, (tau, fz)
