@@ -34,3 +34,9 @@ push-sweep: setup core
 
 test-bench: setup core
 	$(PY) -m pytest -q tests/py/test_cli.py tests/py/test_runner.py
+
+# Physical push limit by trajectory optimisation (tools/physical_limit.py, about 2 min);
+# push-sweep reads build/physical_limit.json for its ratios.
+.PHONY: physical-limit
+physical-limit: setup
+	$(PY) tools/physical_limit.py --json $(BUILD)/physical_limit.json

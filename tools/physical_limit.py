@@ -32,7 +32,8 @@ import casadi as ca
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from tpm_casadi import TpmModel, TpmParams, build_model, impulse_velocity, nominal_stance  # noqa: E402
+from tpm_casadi import (  # noqa: E402
+    TpmModel, TpmParams, build_model, impulse_velocity, nominal_stance)
 
 
 @dataclass(frozen=True)
@@ -356,7 +357,8 @@ def _row(name: str, res: LimitResult, chk: CheckReport) -> str:
     tp = "/".join(f"{t:.0f}" for t in chk.tau_peak)
     return (f"{name:<34} {res.impulse_ns:9.3f} {str(res.converged):>5} {res.iterations:6d} "
             f"{res.solve_time_s:8.2f} {chk.max_violation_nodes:9.1e} "
-            f"{chk.max_violation_sub:9.1e} {chk.max_violation_between:9.1e} {tp:>13} {chk.fz_min:7.1f} {chk.min_height:6.3f}")
+            f"{chk.max_violation_sub:9.1e} {chk.max_violation_between:9.1e} {tp:>13} "
+            f"{chk.fz_min:7.1f} {chk.min_height:6.3f}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -379,10 +381,12 @@ def main(argv: list[str] | None = None) -> int:
     J_ank = ankle_strategy_bound(p)
     dirs = {"both": [1, -1], "pos": [1], "neg": [-1]}[args.direction]
     print(f"TPM physical push limit: horizon {cfg.horizon_s} s, N = {cfg.n_intervals} "
-          f"intervals, {cfg.n_sub} constrained points each, q_nom = {np.round(nominal_stance(p), 5).tolist()} rad")
+          f"intervals, {cfg.n_sub} constrained points each, "
+          f"q_nom = {np.round(nominal_stance(p), 5).tolist()} rad")
     print(f"ankle-strategy bound J = m z omega d_max / h_push = {J_ank:.3f} N s")
     hdr = (f"{'case':<34} {'J [N s]':>9} {'conv':>5} {'iters':>6} {'time[s]':>8} "
-           f"{'viol_node':>9} {'viol_sub':>9} {'viol_betw':>9} {'|tau|pk N m':>13} {'fz_min':>7} {'z_min':>6}")
+           f"{'viol_node':>9} {'viol_sub':>9} {'viol_betw':>9} {'|tau|pk N m':>13} "
+           f"{'fz_min':>7} {'z_min':>6}")
     print(hdr)
     print("-" * len(hdr))
     summary: dict = {"limit_pos_ns": None, "limit_neg_ns": None,

@@ -188,6 +188,8 @@ def test_coarse_torques_by_mujoco(coarse_solution):
         pytest.skip("python package mujoco not installed: no MuJoCo re-check")
     _cfg, res, _chk = coarse_solution
     m = mujoco.MjModel.from_xml_path(str(MODEL_XML))
+    # The optimum rides on joint limits; MuJoCo's soft limit forces would enter qfrc_inverse.
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_LIMIT
     d = mujoco.MjData(m)
     p = TpmParams()
     body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "shank")  # subtree = robot
