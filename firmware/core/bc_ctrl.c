@@ -72,7 +72,7 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
     c->ref_init = 0;
     for (i = 0; i < 3; i++) { c->hf[i] = BC_R(0.0); c->tf[i] = BC_R(0.0); }
     c->s[0] = c->s[1] = BC_R(0.0);
-    c->tick_count = 0;
+    c->tick_count = 0u;
     c->fail_streak = c->sat_streak = c->fall_streak = 0;
     if (bc_mpc_setup(&cfg->mpc, bc_model_total_mass(&cfg->model), cfg->model.g, c->h_ref,
                      &c->prob) != BC_OK)
@@ -325,7 +325,7 @@ void bc_ctrl_step(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
     BC_MARK(tick_begin);
     fresh = estimate(c, in, out);
     if (fresh && c->mode == BC_MODE_BALANCE
-        && (c->tick_count % c->cfg->mpc_period_ticks == 0 || !c->ws.valid))
+        && (c->tick_count % (uint32_t)c->cfg->mpc_period_ticks == 0u || !c->ws.valid))
         bc_ctrl_mpc_step(c);
     control(c, fresh, before, out);
     BC_MARK(tick_end);

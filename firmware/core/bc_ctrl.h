@@ -123,7 +123,7 @@ typedef struct {
     bc_kin_t kin;
     real_t s[BC_NS];
     real_t tau[BC_NQ];               /* last output */
-    int tick_count;
+    uint32_t tick_count;              /* ticks since init, wraps (unsigned: defined) */
     int fail_streak, sat_streak, fall_streak;
     /* MPC */
     bc_mpc_prob_t prob;
