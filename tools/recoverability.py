@@ -47,6 +47,9 @@ from tpm_casadi import TpmModel, TpmParams, build_model, nominal_stance  # noqa:
 # f_z floor [x m g], torque limit [N m], joint limits [rad], link heights [m].
 SIGMA_NAMES = ("d", "mu", "fz", "tau", "qlim", "height")
 SIGMA_SCALE = np.array([0.1, 0.8, 1.0, 250.0, 1.0, 1.0])  # weights are 1 / scale
+# Tightening for the MuJoCo replay: 2 mm of foot, 0.01 of mu, 1 % m g of f_z, 2 N m,
+# 5 mrad of joint range, 1 cm of link height.
+MARGIN = {"d": -0.002, "mu": -0.01, "fz": -0.01, "tau": -2.0, "qlim": -0.005, "height": -0.01}
 SETTLE = (0.005, 0.005, 0.01)  # SPEC section 9 pass band: x_c, h, torso [m, m, rad]
 
 
@@ -222,10 +225,11 @@ class RecoveryNlp:
         return self.pack(S, Q, V, A)
 
     def solve(self, q0, qd0, x0: np.ndarray, free: tuple[str, ...], d_min: float = 0.0,
-              w_reg: float | None = None):
+              w_reg: float | None = None, fixed: dict[str, float] | None = None):
         """Solve with the named relaxations free (>= 0; d may go down to d_min - d_max).
 
-        w_reg weights the acceleration regulariser (default: Config.reg_weight, tiny)."""
+        w_reg weights the acceleration regulariser (default: Config.reg_weight, tiny).
+        fixed sets relaxations to given values (negative: a tightened constraint)."""
         lbx = np.full(self.nx, -np.inf)
         ubx = np.full(self.nx, np.inf)
         n = 3 * (self.N + 1)
@@ -236,6 +240,9 @@ class RecoveryNlp:
             lbx[i], ubx[i], w[i] = 0.0, 10.0 * SIGMA_SCALE[i], 1.0
         if "d" in free:
             lbx[0] = d_min - self.p.d_max
+        for name, val in (fixed or {}).items():
+            i = SIGMA_NAMES.index(name)
+            lbx[i] = ubx[i] = val
         # Joint limits live in the path constraints (relaxable); keep a loose box for IPOPT.
         lbx[6:6 + n] = np.tile(np.array(self.p.q_min) - 1.0, self.N + 1)
         ubx[6:6 + n] = np.tile(np.array(self.p.q_max) + 1.0, self.N + 1)
@@ -392,7 +399,7 @@ def solve_horizon(nlp: RecoveryNlp, mom, q0, qd0, starts: list[tuple[str, np.nda
 class MujocoReplay:
     """The trajectory tracked on the bench's MuJoCo plant (models/tpm.xml, 1 ms steps)."""
 
-    source: str  # which NLP solution was replayed ("d_req": it has CoP margin)
+    source: str  # which NLP solution was replayed ("margin": solved with tightened limits)
     tipped_steps: int  # bench foot checks (with the bench tolerances)
     slipped_steps: int
     limit_steps: int  # steps with a joint within 1e-3 rad of a limit
@@ -499,9 +506,14 @@ def main(argv: list[str] | None = None) -> int:
             r = solve_horizon(nlp, mom, q0, qd0, starts, cfg.hard_reg_weight)
             prev = (nlp, r)
             if args.mujoco and r.recoverable:
-                src = "d_req" if r.d_req_m < p.d_max - 0.005 else "hard"
-                r.mujoco = mujoco_replay(nlp, r.x_dreq if src == "d_req" else r.x, q0, qd0,
-                                         src)
+                # The hard solution rides on its bounds (CoP, joint limits); the bench
+                # counts a joint within 1e-3 rad of a limit as a touch. Replay a solution
+                # with tightened constraints so that tracking round-off cannot cross them.
+                xm, mst, _, _ = nlp.solve(q0, qd0, r.x, (), w_reg=cfg.hard_reg_weight,
+                                          fixed=MARGIN)
+                ok_m = mst in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+                r.mujoco = mujoco_replay(nlp, xm if ok_m else r.x, q0, qd0,
+                                         "margin" if ok_m else "hard")
             s = r.strategy
             viol = (f"{max(r.check.viol_nodes, r.check.viol_mid, r.check.viol_quarter):8.1e}"
                     if r.check else "   slack")
