@@ -517,7 +517,8 @@ def main(argv: list[str] | None = None) -> int:
             s = r.strategy
             viol = (f"{max(r.check.viol_nodes, r.check.viol_mid, r.check.viol_quarter):8.1e}"
                     if r.check else "   slack")
-            print(f"{seed:4d} {ci.cp:7.4f} {ci.cp_lip:7.4f} {'ok' if ci.ankle_only_ok else 'NO':>4} "
+            ank = "ok" if ci.ankle_only_ok else "NO"
+            print(f"{seed:4d} {ci.cp:7.4f} {ci.cp_lip:7.4f} {ank:>4} "
                   f"{nlp.T:5.1f} {r.d_req_m:7.4f} {'yes' if r.recoverable else 'NO':>5} {viol} "
                   f"{s.settle_s:6.2f} {s.torso_min_rad:+6.3f}/{s.torso_max_rad:+6.3f} "
                   f"{s.z_min_m:5.3f}/{s.z_max_m:5.3f} {s.fz_min_mg:4.2f}/{s.fz_max_mg:4.2f} "

@@ -98,6 +98,12 @@ void bc_fw_no_input(bc_fw_t *fw, uint32_t now_us) {
     fw->n.no_input++;
 }
 
+void bc_fw_note_wake(bc_fw_t *fw, uint64_t deadline_us, uint64_t now_us) {
+    uint64_t d = now_us > deadline_us ? now_us - deadline_us : 0u;
+    if ((double)d > fw->late_us_max) fw->late_us_max = (double)d;
+    fw->late_hist[d > BC_FW_HIST_N ? BC_FW_HIST_N : d]++;
+}
+
 int bc_fw_should_stop(const bc_fw_t *fw) {
     uint64_t now;
     if (bc_hal_stop_requested()) return 1;
@@ -108,15 +114,15 @@ int bc_fw_should_stop(const bc_fw_t *fw) {
     return 0;
 }
 
-static double hist_pct(const bc_fw_t *fw, double p) {
+static double hist_pct(const uint32_t *hist, double p) {
     uint64_t total = 0, acc = 0, want;
     int i;
-    for (i = 0; i <= BC_FW_HIST_N; i++) total += fw->hist[i];
+    for (i = 0; i <= BC_FW_HIST_N; i++) total += hist[i];
     if (total == 0) return 0.0;
     want = (uint64_t)(p / 100.0 * (double)total + 0.5);
     if (want < 1) want = 1;
     for (i = 0; i <= BC_FW_HIST_N; i++) {
-        acc += fw->hist[i];
+        acc += hist[i];
         if (acc >= want) return (double)i;
     }
     return (double)BC_FW_HIST_N;
@@ -144,10 +150,15 @@ static void print_summary(const bc_fw_t *fw, int rc) {
     for (i = 1; i < BC_REJ_N; i++)
         printf("%s\"%d\": %u", i > 1 ? ", " : "", i, fw->ctrl.rejects[i]);
     printf("}, \"realtime\": {\"ticks\": %u, \"no_input\": %u, \"superseded\": %u, "
-           "\"deadline_miss\": %u}, ",
-           n->ticks, n->no_input, n->superseded, n->deadline_miss);
+           "\"deadline_miss\": %u, \"rt_priority\": %d, \"rt_status\": %d, "
+           "\"wake_late_us\": {\"p50\": %.0f, \"p99\": %.0f, \"p999\": %.0f, \"max\": %.0f}}, ",
+           n->ticks, n->no_input, n->superseded, n->deadline_miss, fw->opt.rt_priority,
+           fw->rt_status, hist_pct(fw->late_hist, 50.0), hist_pct(fw->late_hist, 99.0),
+           hist_pct(fw->late_hist, 99.9), fw->late_us_max);
     printf("\"tick_us\": {\"p50\": %.0f, \"p99\": %.0f, \"p999\": %.0f, \"max\": %.0f}, ",
-           hist_pct(fw, 50.0), hist_pct(fw, 99.0), hist_pct(fw, 99.9), fw->tick_us_max);
+           hist_pct(fw->hist, 50.0), hist_pct(fw->hist, 99.0), hist_pct(fw->hist, 99.9),
+           fw->tick_us_max);
+    printf("\"watchdog_us\": %u, ", fw->cfg.watchdog_us);
     printf("\"final_mode\": \"%s\", \"final_faults\": %u, \"uptime_s\": %.3f}\n",
            bc_mode_str((int)fw->ctrl.mode), fw->ctrl.faults,
            (double)(bc_hal_now_us() - fw->t_start_us) * 1e-6);
@@ -159,7 +170,7 @@ static void usage(void) {
             "usage: bc_fw --transport lcm|can [--lcm-url URL] [--channel-prefix P]\n"
             "             [--can-if IF] [--mode lockstep|realtime] [--solver newton|ngd]\n"
             "             [--horizon P] [--mpc-period N] [--mpc-iters N] [--status-div N]\n"
-            "             [--run-s S] [--idle-exit-s S]\n");
+            "             [--run-s S] [--idle-exit-s S] [--rt-priority N]\n");
 }
 
 static int parse_int(const char *s, int lo, int hi, int *out) {
@@ -184,6 +195,7 @@ static int parse_args(int argc, char **argv, bc_fw_opts_t *o) {
     o->mpc_iters = 0;
     o->run_s = 0.0;
     o->idle_exit_s = 0.0;
+    o->rt_priority = 0;
     for (i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         int bad = 0;
@@ -210,6 +222,7 @@ static int parse_args(int argc, char **argv, bc_fw_opts_t *o) {
         else if (!strcmp(a, "--status-div")) bad = parse_int(v, 1, 100000, &o->status_div);
         else if (!strcmp(a, "--run-s")) o->run_s = atof(v);
         else if (!strcmp(a, "--idle-exit-s")) o->idle_exit_s = atof(v);
+        else if (!strcmp(a, "--rt-priority")) bad = parse_int(v, 0, 99, &o->rt_priority);
         else { fprintf(stderr, "bc_fw: unknown option %s\n", a); usage(); return -1; }
         if (bad) { fprintf(stderr, "bc_fw: bad value for %s: %s\n", a, v); return -1; }
         i++;
@@ -240,6 +253,13 @@ int main(int argc, char **argv) {
     fw->th_ref = BC_R(1.5707963267948966);
     fw->enable = 0;  /* STANDBY (damping) until a reference requests BALANCE */
     bc_hal_signals_install();
+    fw->rt_status = 1;
+    if (fw->opt.realtime && fw->opt.rt_priority > 0) {
+        fw->rt_status = bc_hal_rt_setup(fw->opt.rt_priority);
+        if (fw->rt_status != 0)
+            fprintf(stderr, "bc_fw: SCHED_FIFO %d not available (%d): normal scheduling\n",
+                    fw->opt.rt_priority, fw->rt_status);
+    }
     fw->t_start_us = fw->t_last_rx_us = bc_hal_now_us();
     rc = fw->opt.transport == BC_FW_LCM ? bc_fw_run_lcm(fw) : bc_fw_run_can(fw);
     print_summary(fw, rc);

@@ -31,6 +31,7 @@ typedef struct {
     int solver, horizon, mpc_period, mpc_iters;
     double run_s;            /* stop after this long (s); 0: until SIGINT/SIGTERM */
     double idle_exit_s;      /* stop after this long without input (s); 0: never */
+    int rt_priority;         /* real-time: SCHED_FIFO priority (1..99); 0: normal */
 } bc_fw_opts_t;
 
 /* Rejections and events since start. The LCM status message carries the first five
@@ -80,6 +81,9 @@ typedef struct {
     bc_fw_seq_t seq;           /* joint-sample sequence filter */
     bc_fw_counts_t n;
     uint32_t hist[BC_FW_HIST_N + 1];  /* tick durations, 1 us bins, last = overflow */
+    uint32_t late_hist[BC_FW_HIST_N + 1]; /* real-time: wake-up lateness, 1 us bins */
+    double late_us_max;        /* real-time: latest wake-up after its deadline (us) */
+    int rt_status;             /* bc_hal_rt_setup result; 1: not asked */
     double tick_us;            /* duration of the latest tick (us) */
     double tick_us_max;
     uint64_t t_start_us, t_last_rx_us;
@@ -97,6 +101,8 @@ int bc_fw_set_ref(bc_fw_t *fw, double h_ref, double th_ref, int mode_request);
 void bc_fw_step(bc_fw_t *fw, uint32_t seq, uint32_t t_us, const double q[3],
                 const double qd[3]);
 void bc_fw_no_input(bc_fw_t *fw, uint32_t now_us);
+/* Real-time loops: the wake-up at `now_us` for the deadline `deadline_us`, into late_hist. */
+void bc_fw_note_wake(bc_fw_t *fw, uint64_t deadline_us, uint64_t now_us);
 /* 1 when the run should end (signal, --run-s, --idle-exit-s). */
 int bc_fw_should_stop(const bc_fw_t *fw);
 

@@ -186,6 +186,7 @@ static int run_realtime(can_ctx_t *x) {
     while (!bc_fw_should_stop(fw)) {
         uint64_t now;
         bc_hal_sleep_until_us(next);
+        bc_fw_note_wake(fw, next, bc_hal_now_us());
         if (drain(x) < 0) return 1;
         fw->n.ticks++;
         now = bc_hal_now_us();

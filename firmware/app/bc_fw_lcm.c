@@ -172,6 +172,7 @@ static int run_realtime(lcm_ctx_t *x, int fd) {
     while (!bc_fw_should_stop(fw)) {
         uint64_t now;
         bc_hal_sleep_until_us(next);
+        bc_fw_note_wake(fw, next, bc_hal_now_us());
         if (drain(x, fd) < 0) return 1;
         fw->n.ticks++;
         if (x->pending) {

@@ -49,6 +49,7 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->fall_cp_max = BC_R(0.3);
     c->kd_damp = BC_R(20.0);
     c->ref_omega = BC_R(6.0);      /* settles a step in about 1 s */
+    c->ref_th_omega = BC_R(6.0);
     c->ref_acc_max = BC_R(2.0);
     c->ref_th_acc_max = BC_R(10.0);
     c->mpc_z_tol = BC_R(0.002);
@@ -184,7 +185,7 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
     } else {
         real_t dt = (real_t)c->cfg->tick_us * BC_R(1e-6);
         ref_filter(c->hf, c->h_ref, c->cfg->ref_omega, c->cfg->ref_acc_max, dt);
-        ref_filter(c->tf, c->th_ref, c->cfg->ref_omega, c->cfg->ref_th_acc_max, dt);
+        ref_filter(c->tf, c->th_ref, c->cfg->ref_th_omega, c->cfg->ref_th_acc_max, dt);
     }
     /* seqlock write: odd while the snapshot is inconsistent */
     seq = c->snap_seq;

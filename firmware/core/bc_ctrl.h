@@ -62,7 +62,8 @@ typedef struct {
     int fall_ticks_max;      /* consecutive ticks with the capture point out */
     real_t fall_cp_max;      /* |capture point| limit (m) */
     real_t kd_damp;          /* damping in STANDBY/FAULT (N m s/rad) */
-    real_t ref_omega;        /* reference filter bandwidth (rad/s), critically damped */
+    real_t ref_omega;        /* height reference filter bandwidth (rad/s), crit. damped */
+    real_t ref_th_omega;     /* torso reference filter bandwidth (rad/s) */
     real_t ref_acc_max;      /* |h_dd| of the filtered height reference (m/s^2) */
     real_t ref_th_acc_max;   /* |th_dd| of the filtered torso reference (rad/s^2) */
     real_t mpc_z_tol;        /* rebuild the MPC prediction when z moves this far (m) */

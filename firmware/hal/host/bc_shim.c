@@ -49,6 +49,8 @@ int bc_shim_set(void *mem, const char *name, double value) {
     else if (!strcmp(name, "mu")) s->cfg.idqp.mu = v;
     else if (!strcmp(name, "fz_min")) s->cfg.idqp.fz_min = v;
     else if (!strcmp(name, "ref_omega")) s->cfg.ref_omega = v;
+    else if (!strcmp(name, "ref_th_omega")) s->cfg.ref_th_omega = v;
+    else if (!strcmp(name, "ref_th_acc_max")) s->cfg.ref_th_acc_max = v;
     else if (!strcmp(name, "ref_acc_max")) s->cfg.ref_acc_max = v;
     else if (!strcmp(name, "fall_cp_max")) s->cfg.fall_cp_max = v;
     else if (!strcmp(name, "iters")) s->cfg.mpc_iters_tick = (int)value;

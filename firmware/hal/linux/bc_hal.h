@@ -12,6 +12,11 @@ uint64_t bc_hal_now_us(void);
  * returns early (nonzero) if a signal arrived. */
 int bc_hal_sleep_until_us(uint64_t t_us);
 
+/* Real-time scheduling for the 1 kHz loop: SCHED_FIFO at `prio` (1..99) and all memory
+ * locked (no page faults in the loop). 0 done, < 0 errno (e.g. -EPERM without
+ * CAP_SYS_NICE); the process then keeps its normal scheduling. */
+int bc_hal_rt_setup(int prio);
+
 /* SIGINT/SIGTERM set a flag instead of killing the process; SIGPIPE is ignored. */
 void bc_hal_signals_install(void);
 int bc_hal_stop_requested(void);
