@@ -2,7 +2,9 @@
 
     python -m sim_bridge hil SCENARIO.toml --transport lcm|can [--mode lockstep|realtime]
         [--firmware PATH | --attach] [--out DIR] [--duration S] [--run-index I]
-        [--timeout-ms MS] [--motor-timeout-ms MS] [fault options]
+        [--timeout-ms MS] [--motor-timeout-ms MS] [--rt-priority N]
+        [--lcm-log FILE | --can-log FILE] [fault options]
+    python -m sim_bridge hil replay LOG [--scenario SCN] [--out DIR]   (sim_bridge.hil_replay)
 
 - LCM: publishes tpm.joint_state_t (seq, utime) and tpm.reference_t, receives
   tpm.joint_command_t and tpm.controller_status_t (sim_bridge.hil_lcm).
@@ -15,7 +17,15 @@
 - Real-time: the bench steps on the wall clock (absolute 1 ms deadlines) and the firmware
   runs its own 1 kHz loop; the bench reports round-trip latency percentiles, tick jitter,
   deadline misses and stale-command holds; the firmware's JSON (counters, its deadline
-  misses) is added under "hil" -> "firmware".
+  misses, its wake-up lateness) is added under "hil" -> "firmware".
+  --rt-priority N puts the bench's loop at SCHED_FIFO N and the firmware at N + 1 (when
+  permitted). "realtime_premise" says whether both sides kept their 1 ms ticks within the
+  core's watchdog: a run where the platform stalled longer than that tests the machine's
+  scheduler, not the controller (docs/hil.md).
+- Logs: --lcm-log FILE records the run with lcm-logger (all channels, plus the bench's own
+  per-tick record on <prefix>BENCH); --can-log FILE (default DIR/candump.log with --out)
+  writes the CAN frames in candump -l format and the JSON gets "can_bus_load".
+  `hil replay LOG` rebuilds run.npz, run.json and the plots from an LCM log.
 
 The run goes through `sim_bridge.runner.run_scenario`, so the JSON, run.npz and plots are
 those of `python -m sim_bridge run`, plus a "hil" section. The last stdout line is the JSON.
@@ -81,6 +91,9 @@ class HilOptions:
     motor_timeout_ms: float = 20.0         # drivers hold the last torque this long, then 0
     start_timeout_s: float = 20.0          # firmware start-up (the VM is slow)
     faults: Faults = field(default_factory=Faults)
+    rt_priority: int = 0                   # real-time: bench SCHED_FIFO N, firmware N + 1
+    lcm_log: Path | None = None            # record the LCM run with lcm-logger
+    can_log: Path | None = None            # write the CAN frames (candump -l format)
 
 
 def firmware_path(opts: HilOptions, settings: ControllerSettings) -> Path:
@@ -152,6 +165,8 @@ def firmware_args(exe: Path, transport: str, opts: HilOptions,
     a = [str(exe), "--transport", transport, "--mode", opts.mode,
          "--solver", settings.solver, "--horizon", str(settings.horizon),
          "--mpc-period", str(settings.mpc_period_ticks), "--idle-exit-s", "120"]
+    if opts.mode == "realtime" and opts.rt_priority > 0:
+        a += ["--rt-priority", str(min(opts.rt_priority + 1, 99))]
     if transport == "lcm":
         a += ["--lcm-url", opts.lcm_url, "--channel-prefix", opts.channel_prefix]
     else:
@@ -280,6 +295,49 @@ class WallClock:
         self.k += 1
 
 
+class RtScheduling:
+    """SCHED_FIFO for the bench process during a real-time run (restored on exit).
+    status: "off" (not asked), "fifo N", or the reason it was refused."""
+
+    def __init__(self, prio: int):
+        self.prio = prio
+        self.status = "off"
+        self._old: tuple[int, int] | None = None
+
+    def __enter__(self) -> "RtScheduling":
+        if self.prio > 0:
+            try:
+                self._old = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.prio))
+                self.status = f"fifo {self.prio}"
+            except (OSError, AttributeError) as e:
+                self._old = None
+                self.status = f"refused: {e}"
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._old is not None:
+            try:
+                os.sched_setscheduler(0, self._old[0], os.sched_param(self._old[1]))
+            except OSError:
+                pass
+            self._old = None
+
+
+def realtime_premise(bench_late_us: list[float] | np.ndarray,
+                     fw: dict[str, Any] | None) -> dict[str, Any]:
+    """Did the platform keep both 1 kHz loops going? Each side's worst tick lateness against
+    the core's watchdog: a stall longer than the watchdog trips it whatever the controller
+    does, so such a run says nothing about the controller under the injected faults."""
+    limit = float((fw or {}).get("watchdog_us") or 20000.0)
+    b = float(np.max(bench_late_us)) if len(bench_late_us) else 0.0
+    rt = (fw or {}).get("realtime") or {}
+    f = (rt.get("wake_late_us") or {}).get("max")
+    held = b < limit and f is not None and float(f) < limit
+    return {"limit_us": limit, "bench_late_max_us": b,
+            "firmware_late_max_us": None if f is None else float(f), "held": bool(held)}
+
+
 def make_transport(name: str, settings: ControllerSettings | None = None,
                    opts: HilOptions | None = None):
     """The "lcm" or "can" HIL transport (runner.make_transport calls this)."""
@@ -326,13 +384,26 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--freeze-sensor-at", type=float, default=None, metavar="S")
     ap.add_argument("--kill-firmware-at", type=float, default=None, metavar="S")
     ap.add_argument("--fault-seed", type=int, default=0)
+    ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                    help="real-time: SCHED_FIFO N for the bench, N + 1 for the firmware "
+                         "(needs CAP_SYS_NICE; 0 = normal scheduling)")
+    ap.add_argument("--lcm-log", type=Path, default=None, metavar="FILE",
+                    help="LCM: record the run with lcm-logger (replay: hil replay FILE)")
+    ap.add_argument("--can-log", type=Path, default=None, metavar="FILE",
+                    help="CAN: candump -l format frame log (default DIR/candump.log)")
     return ap
 
 
 def main(argv: list[str]) -> int:
+    if argv and argv[0] == "replay":
+        from .hil_replay import main as replay_main
+        return replay_main(argv[1:])
     a = _parser().parse_args(argv)
     from .runner import json_dumps, load_scenario, run_scenario
     from .scenario import ScenarioError
+    if not 0 <= a.rt_priority <= 98:
+        print("sim_bridge hil: --rt-priority must be in 0..98", file=sys.stderr)
+        return 2
     for name in ("drop", "duplicate", "reorder", "bitflip"):
         if not 0.0 <= getattr(a, name) <= 1.0:
             print(f"sim_bridge hil: --{name} must be a rate in [0, 1]", file=sys.stderr)
@@ -348,13 +419,23 @@ def main(argv: list[str]) -> int:
                     kill_firmware_at=a.kill_firmware_at, seed=a.fault_seed)
     opts = HilOptions(mode=a.mode, firmware=a.firmware, attach=a.attach, lcm_url=a.lcm_url,
                       can_if=a.can_if, timeout_ms=a.timeout_ms,
-                      motor_timeout_ms=a.motor_timeout_ms, faults=faults)
+                      motor_timeout_ms=a.motor_timeout_ms, faults=faults,
+                      rt_priority=a.rt_priority, lcm_log=a.lcm_log, can_log=a.can_log)
+    if a.transport == "can" and opts.can_log is None and a.out is not None:
+        opts.can_log = Path(a.out) / "candump.log"
+    for f in (opts.lcm_log, opts.can_log):
+        if f is not None:
+            Path(f).parent.mkdir(parents=True, exist_ok=True)
     tr = make_transport(a.transport, scn.controller, opts)
+    rts = RtScheduling(a.rt_priority if a.mode == "realtime" else 0)
     try:
-        result = run_scenario(scn, a.run_index, tr, a.out, plots=not a.no_plots, seed=a.seed)
+        with rts:
+            result = run_scenario(scn, a.run_index, tr, a.out, plots=not a.no_plots,
+                                  seed=a.seed)
     finally:
         tr.close()
     result["hil"] = tr.report()
+    result["hil"]["rt_scheduling"] = rts.status
     if a.out is not None:
         (Path(a.out) / "run.json").write_text(json_dumps(result, indent=2) + "\n")
     print(json_dumps(result))
