@@ -6,7 +6,12 @@
 #                              the run JSON (HIL_DURATION s, default the scenario's 30 s)
 #   make hil-can               HVT in lock-step over SocketCAN vcan0, inside tools/vm/vm_run.sh
 #                              (a QEMU VM on machines without CAN); prints the run JSON
-#   make test-hil              tests/py/test_hil.py (starts both runners itself)
+#   make hil-rt                RIST (run 0, 5 s) in real time over LCM with 5 % drops and
+#                              2 ms delay, SCHED_FIFO when permitted, logged with lcm-logger
+#                              (build/hil/rt/run.lcmlog) and replayed (build/hil/rt/replay)
+#   make test-hil              tests/py/test_hil.py and test_hil_logs.py (start the runners)
+#
+# See docs/hil.md (logs, replay, CAN bus load, the real-time premise).
 #
 # The core is compiled with the strict flags and no feature macros (it includes no OS
 # header); the app, the Linux HAL and the lcm-gen C code get POSIX/Linux interfaces.
@@ -103,7 +108,19 @@ test-hil-can: $(HIL_SHORT)
 	  HIL_OUT=$(BUILD)/hil/short
 	tail -n 1 $(BUILD)/hil/short/can.log | $(call hil_check,can)
 
+.PHONY: hil-rt
+hil-rt: setup bc_fw core
+	@mkdir -p $(HIL_OUT)/rt
+	set -o pipefail; tools/netns_run.sh $(PY) -m sim_bridge hil tests/scenarios/rist.toml \
+	  --transport lcm --mode realtime --duration 5 --run-index 0 --drop 0.05 --delay-ms 2 \
+	  --rt-priority 20 --out $(HIL_OUT)/rt --lcm-log $(HIL_OUT)/rt/run.lcmlog \
+	  | tee $(HIL_OUT)/rt.log
+	$(PY) -m sim_bridge hil replay $(HIL_OUT)/rt/run.lcmlog --scenario tests/scenarios/rist.toml \
+	  --out $(HIL_OUT)/rt/replay | tail -n 1 >$(HIL_OUT)/rt/replay.json
+
+# tests/py/test_hil.py: about 3 min here (one VM boot for the CAN checks, about 2.5 min of
+# it: a 5.5 s compressed HVT in lock-step under TCG); test_hil_logs.py: about 5 s.
 test-hil: setup bc_fw core
-	$(PY) -m pytest -q tests/py/test_hil.py
+	$(PY) -m pytest -q tests/py/test_hil.py tests/py/test_hil_logs.py
 
 TEST_TARGETS += test-hil-lcm test-hil-can test-hil

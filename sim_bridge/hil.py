@@ -19,9 +19,9 @@
   deadline misses and stale-command holds; the firmware's JSON (counters, its deadline
   misses, its wake-up lateness) is added under "hil" -> "firmware".
   --rt-priority N puts the bench's loop at SCHED_FIFO N and the firmware at N + 1 (when
-  permitted). "realtime_premise" says whether both sides kept their 1 ms ticks within the
-  core's watchdog: a run where the platform stalled longer than that tests the machine's
-  scheduler, not the controller (docs/hil.md).
+  permitted). "realtime_premise" says whether both sides kept their 1 ms ticks (worst
+  stall under half the core's watchdog): a run where the platform stalled longer tests
+  the machine, not the controller (docs/hil.md).
 - Logs: --lcm-log FILE records the run with lcm-logger (all channels, plus the bench's own
   per-tick record on <prefix>BENCH); --can-log FILE (default DIR/candump.log with --out)
   writes the CAN frames in candump -l format and the JSON gets "can_bus_load".
@@ -327,14 +327,18 @@ class RtScheduling:
 def realtime_premise(bench_late_us: list[float] | np.ndarray,
                      fw: dict[str, Any] | None) -> dict[str, Any]:
     """Did the platform keep both 1 kHz loops going? Each side's worst tick lateness against
-    the core's watchdog: a stall longer than the watchdog trips it whatever the controller
-    does, so such a run says nothing about the controller under the injected faults."""
-    limit = float((fw or {}).get("watchdog_us") or 20000.0)
+    half the core's watchdog: a stall that long leaves too little of the watchdog for the
+    faults under test (injected delay, runs of dropped messages), and a stall longer than
+    the watchdog trips it whatever the controller does. A run without the premise says
+    nothing about the controller. Equal stalls on both sides at once are the whole machine
+    (a VM) being paused, not our scheduling."""
+    watchdog = float((fw or {}).get("watchdog_us") or 20000.0)
+    limit = 0.5 * watchdog
     b = float(np.max(bench_late_us)) if len(bench_late_us) else 0.0
     rt = (fw or {}).get("realtime") or {}
     f = (rt.get("wake_late_us") or {}).get("max")
     held = b < limit and f is not None and float(f) < limit
-    return {"limit_us": limit, "bench_late_max_us": b,
+    return {"watchdog_us": watchdog, "limit_us": limit, "bench_late_max_us": b,
             "firmware_late_max_us": None if f is None else float(f), "held": bool(held)}
 
 

@@ -1,0 +1,125 @@
+"""HIL logs (SPEC 7, 8): an LCM run recorded with lcm-logger replays into the bench
+(`python -m sim_bridge hil replay LOG`) and gives the live run's run.npz; the CAN frame log
+is candump -l format and its bus load is counted per classic CAN frame.
+
+The LCM run is the 1.5 s HVT-like scenario of tests/py/test_hil.py (steps at 0.5 s and
+1.0 s), inside tools/netns_run.sh. The CAN log of a real run (cantools, log2asc, canplayer)
+is checked in tests/py/test_hil.py, next to the VM run that writes it.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim_bridge.hil_can import can_bus_load, can_frame_bits, read_candump_log
+
+REPO = Path(__file__).resolve().parents[2]
+NETNS_RUN = REPO / "tools" / "netns_run.sh"
+PY = str(Path(sys.executable).absolute())
+FW = REPO / "build" / "host" / "bc_fw"
+
+SHORT_HVT = textwrap.dedent("""
+    kind = "hvt"
+    name = "hvt_short"
+    duration_s = 1.5
+    seed = 3
+    [perturbation]
+    q_rad = 0.1
+    qd_rad_s = 0.1
+    [reference]
+    height = [[0.0, 0.9], [0.5, 0.8], [1.0, 1.0]]
+    """)
+# Metadata that names the scenario, absent from a log replayed without --scenario.
+META = ("seed", "scenario_seed")
+
+
+def _run(args: list[str], timeout: float) -> subprocess.CompletedProcess:
+    try:
+        return subprocess.run(args, capture_output=True, text=True, timeout=timeout,
+                              stdin=subprocess.DEVNULL, cwd=REPO)
+    except subprocess.TimeoutExpired as e:
+        pytest.fail(f"{' '.join(args)} timed out\nstdout: {e.stdout!r}\nstderr: {e.stderr!r}")
+
+
+def _report(p: subprocess.CompletedProcess) -> str:
+    return (f"command: {' '.join(map(str, p.args))}\nexit status: {p.returncode}\n"
+            f"--- stdout ---\n{p.stdout[-4000:]}\n--- stderr ---\n{p.stderr[-4000:]}")
+
+
+def _last_json(p: subprocess.CompletedProcess) -> dict:
+    for line in reversed(p.stdout.splitlines()):
+        if line.startswith("{"):
+            return json.loads(line)
+    pytest.fail(f"no JSON line in the output\n{_report(p)}")
+
+
+def _differing(a, b, skip=()) -> list[str]:
+    return [k for k in a.files if k not in skip
+            and not (k in b.files and a[k].shape == b[k].shape and np.array_equal(a[k], b[k]))]
+
+
+def test_lcm_log_replay_matches_live(tmp_path):
+    """1.5 s lock-step run over LCM recorded with lcm-logger: `hil replay` gives the live
+    run.npz bit for bit (every column), with or without the scenario file; read from the
+    standard channels only (as a log of another bench), everything but mpc_solved (not on
+    the wire) still matches."""
+    if not FW.exists():
+        pytest.fail(f"{FW} is missing: run `make bc_fw`")
+    scn = tmp_path / "hvt_short.toml"
+    scn.write_text(SHORT_HVT)
+    log = tmp_path / "run.lcmlog"
+    p = _run([str(NETNS_RUN), PY, "-m", "sim_bridge", "hil", str(scn), "--transport", "lcm",
+              "--out", str(tmp_path / "live"), "--no-plots", "--lcm-log", str(log)], 300)
+    assert p.returncode == 0, _report(p)
+    assert _last_json(p)["hil"]["lockstep_timeouts"] == 0
+    live = np.load(tmp_path / "live" / "run.npz")
+    for name, extra, skip in (("scn", ["--scenario", str(scn)], ()),
+                              ("bare", [], META),
+                              ("channels", ["--scenario", str(scn), "--ignore-bench"],
+                               ("mpc_solved",))):
+        out = tmp_path / f"replay_{name}"
+        r = _run([PY, "-m", "sim_bridge", "hil", "replay", str(log), "--out", str(out)]
+                 + extra + (["--no-plots"] if name != "scn" else []), 300)
+        assert r.returncode == 0, _report(r)
+        res = _last_json(r)
+        rp = res["replay"]
+        assert rp["complete"] and rp["records"] == 1500 and rp["seq_gaps"] == 0, rp
+        assert rp["max_abs_q_meas_diff"] == 0.0, rp
+        assert _differing(live, np.load(out / "run.npz"), skip) == [], name
+    assert (tmp_path / "replay_scn" / "run.json").exists()
+    assert res["replay"]["source"] == "state/cmd"
+    assert any(f.endswith(".png") for f in
+               json.loads((tmp_path / "replay_scn" / "run.json").read_text())["files"]["plots"])
+
+
+def test_can_frame_bits_and_bus_load(tmp_path):
+    """Classic CAN base frames: 47 + 8n bits with the 3-bit interframe space, plus at most
+    floor((34 + 8n - 1) / 4) stuff bits; the load of a synthetic 1 kHz log of one tick's
+    frames (3 commands, 3 replies, 1 status) per millisecond."""
+    assert can_frame_bits(8) == (111, 135) and can_frame_bits(6) == (95, 115)
+    assert can_frame_bits(0) == (47, 55)
+    lines = []
+    for k in range(100):
+        t = 1700000000.0 + k * 1e-3
+        lines += [f"({t + 1e-5 * m:.6f}) vcan0 00{m}#7FFF7FF000000800" for m in (1, 2, 3)]
+        lines += [f"({t + 5e-4 + 1e-5 * m:.6f}) vcan0 01{m}#017FFF7FF800" for m in (1, 2, 3)]
+        lines.append(f"({t + 6e-4:.6f}) vcan0 021#0200000000000000")
+    log = tmp_path / "candump.log"
+    log.write_text("\n".join(lines) + "\n")
+    frames = read_candump_log(log)
+    assert frames[3][1:] == ("vcan0", 0x011, bytes.fromhex("017FFF7FF800"))
+    assert frames[3][0] == pytest.approx(1700000000.00051, abs=1e-6)
+    b = can_bus_load(log, ticks=100)
+    assert b["frames"] == 700 and b["frames_by_id"]["0x013"] == 100
+    assert b["per_tick"]["bits"] == 4 * 111 + 3 * 95
+    assert b["per_tick"]["load"] == pytest.approx(0.729)
+    assert b["per_tick"]["load_worst_stuffing"] == pytest.approx(0.885)
+    span = frames[-1][0] - frames[0][0]
+    assert b["wall_clock"]["span_s"] == pytest.approx(span)
+    assert b["wall_clock"]["load"] == pytest.approx(72900 / span / 1e6)
