@@ -203,12 +203,7 @@ static int run_realtime(can_ctx_t *x) {
             send_special(x, BC_MSG_SPECIAL_ENTER);
             last_enter = now;
         }
-        now = bc_hal_now_us();
-        next += period;
-        if (now > next) {
-            fw->n.deadline_miss++;
-            next = now - (now - next) % period + period;
-        }
+        if (bc_hal_next_deadline(&next, period)) fw->n.deadline_miss++;
     }
     return 0;
 }

@@ -170,7 +170,6 @@ static int run_realtime(lcm_ctx_t *x, int fd) {
     int64_t clock_offset = 0;  /* sample time minus local time, from the latest sample */
     int have_offset = 0;
     while (!bc_fw_should_stop(fw)) {
-        uint64_t now;
         bc_hal_sleep_until_us(next);
         bc_fw_note_wake(fw, next, bc_hal_now_us());
         if (drain(x, fd) < 0) return 1;
@@ -185,13 +184,7 @@ static int run_realtime(lcm_ctx_t *x, int fd) {
             bc_fw_no_input(fw, (uint32_t)(uint64_t)((int64_t)bc_hal_now_us() + clock_offset));
         }
         if (have_offset) publish_tick(x);  /* nothing to answer before the first sample */
-        now = bc_hal_now_us();
-        next += period;
-        if (now > next) {
-            /* The work ended after the next deadline: count, and skip the lost ticks. */
-            fw->n.deadline_miss++;
-            next = now - (now - next) % period + period;
-        }
+        if (bc_hal_next_deadline(&next, period)) fw->n.deadline_miss++;
     }
     return 0;
 }

@@ -150,3 +150,11 @@ int bc_hal_can_recv(int fd, bc_can_frame_t *f) {
 void bc_hal_can_close(int fd) {
     if (fd >= 0) close(fd);
 }
+
+int bc_hal_next_deadline(uint64_t *next, uint64_t period_us) {
+    uint64_t now = bc_hal_now_us();
+    *next += period_us;
+    if (now <= *next) return 0;
+    *next = now - (now - *next) % period_us + period_us;
+    return 1;
+}

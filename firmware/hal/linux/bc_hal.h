@@ -11,6 +11,10 @@ uint64_t bc_hal_now_us(void);
 /* Sleeps until the absolute CLOCK_MONOTONIC time t_us (clock_nanosleep TIMER_ABSTIME);
  * returns early (nonzero) if a signal arrived. */
 int bc_hal_sleep_until_us(uint64_t t_us);
+/* Advances an absolute deadline *next by one period after the work of a tick; if the
+ * work ended past the new deadline, skips the lost ticks (keeping the phase) and
+ * returns 1 (a deadline miss), else 0. */
+int bc_hal_next_deadline(uint64_t *next, uint64_t period_us);
 
 /* Real-time scheduling for the 1 kHz loop: SCHED_FIFO at `prio` (1..99) and all memory
  * locked (no page faults in the loop). 0 done, < 0 errno (e.g. -EPERM without
