@@ -206,7 +206,7 @@ void bc_mpc_hessian(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t
 }
 
 int bc_mpc_newton_dir(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t *ws,
-                      const real_t s0[BC_NS], const real_t v_prev[BC_NV], real_t lambda) {
+                      const real_t v_prev[BC_NV], real_t lambda) {
     /* Riccati recursion on z_k = [ds_k, dv_{k-1}] with value 1/2 z^T P z + p^T z,
      * P = [[Pss, Psw], [Psw^T, Pww]]. With Quu = L L^T (2x2 Cholesky), Y = L^-1 Quz_s,
      * Yw = L^-1 (2 Wd), yq = L^-1 qu, the update is symmetric by construction:
@@ -219,7 +219,6 @@ int bc_mpc_newton_dir(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws
     const real_t ws0 = BC_R(2.0) * cfg->w_s[0], ws1 = BC_R(2.0) * cfg->w_s[1];
     real_t pss[2][2], psw[2][2], pww[2][2], ps[2], pw[2];
     int n = p->horizon, k, i, r;
-    rollout(p, s0, &ws->v[0][0], ws->s);
     {
         real_t qs[BC_NS], h;
         state_derivs(cfg, p, ws->zeta_eff, ws->s[n], qs, &h);
@@ -460,10 +459,10 @@ void bc_mpc_solve(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t *
         if (gn < cfg->eps_grad) { code = BC_MPC_FOOC; break; }
         if (it >= max_iter) { code = BC_MPC_MAXITER; break; }
         if (cfg->solver == BC_SOLVER_NEWTON) {
-            if (bc_mpc_newton_dir(cfg, p, ws, s0, v_prev, BC_R(0.0)) == BC_OK) newton_ok = 1;
+            if (bc_mpc_newton_dir(cfg, p, ws, v_prev, BC_R(0.0)) == BC_OK) newton_ok = 1;
             else {
                 res->flags |= BC_MPC_F_LEVENBERG;
-                newton_ok = bc_mpc_newton_dir(cfg, p, ws, s0, v_prev,
+                newton_ok = bc_mpc_newton_dir(cfg, p, ws, v_prev,
                                               cfg->lm_lambda * (BC_R(1.0) + gn)) == BC_OK;
             }
         }

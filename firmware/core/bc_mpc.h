@@ -120,8 +120,10 @@ void bc_mpc_grad(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *prob, bc_mpc_ws_t
  * tools; the solver never forms it. */
 void bc_mpc_hessian(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *prob, bc_mpc_ws_t *ws,
                     const real_t s0[BC_NS], const real_t *v, real_t *hess);
-/* Newton direction at ws->v by the Riccati recursion into ws->dv; returns BC_OK or
- * BC_ERR_NOT_PD. lambda >= 0 is Levenberg damping added to the input curvature. */
+/* Newton direction at ws->v by the Riccati recursion into ws->dv (and the state change
+ * into ws->ds); returns BC_OK or BC_ERR_NOT_PD. lambda >= 0 is Levenberg damping added to
+ * the input curvature. ws->s must hold the states of ws->v, as bc_mpc_cost and
+ * bc_mpc_grad leave them (the solve always has them, so no rollout is repeated here). */
 int bc_mpc_newton_dir(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *prob, bc_mpc_ws_t *ws,
-                      const real_t s0[BC_NS], const real_t v_prev[BC_NV], real_t lambda);
+                      const real_t v_prev[BC_NV], real_t lambda);
 #endif

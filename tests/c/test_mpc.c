@@ -101,8 +101,8 @@ static void test_newton_dir_dense(void) {
     for (trial = 0; trial < 3; trial++) {
         random_point(&seed, s0, vp, v, n);
         for (k = 0; k < n; k++) { ws.v[k][0] = v[2 * k]; ws.v[k][1] = v[2 * k + 1]; }
-        BC_CHECK(bc_mpc_newton_dir(&cfg, &prob, &ws, s0, vp, BC_R(0.0)) == BC_OK);
-        bc_mpc_grad(&cfg, &prob, &ws, s0, vp, v, g);
+        bc_mpc_grad(&cfg, &prob, &ws, s0, vp, v, g);  /* also leaves ws.s = states of V */
+        BC_CHECK(bc_mpc_newton_dir(&cfg, &prob, &ws, vp, BC_R(0.0)) == BC_OK);
         bc_mpc_hessian(&cfg, &prob, &ws, s0, v, h);
         BC_CHECK(bc_la_chol(h, nv) == BC_OK);
         bc_la_chol_solve(h, nv, g);
