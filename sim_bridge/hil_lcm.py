@@ -128,6 +128,10 @@ class LcmTransport:
         self.hold = MotorHold(self.opts.motor_timeout_ms)
         self.inj = FaultInjector(self.opts.faults)
         self.clock = WallClock()
+        # A logged lock-step run is paced at 1 kHz: unpaced, the bench and firmware exchange
+        # several thousand messages a second and lcm-logger, a separate UDP subscriber whose
+        # socket buffer rmem_max caps at ~208 KiB, falls behind and the kernel drops them.
+        self.log_pace = WallClock()
         self.frozen: tuple[np.ndarray, np.ndarray] | None = None
         self.killed_at: float | None = None
         self.steps = 0
@@ -262,6 +266,8 @@ class LcmTransport:
             self.cmd.clear()
             self._send(inp)
         else:
+            if self.logger is not None:
+                self.log_pace.wait()
             self._send(inp)
             seq = int(inp.seq)
             deadline = time.perf_counter() + self.opts.timeout_ms * 1e-3
