@@ -53,6 +53,11 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->ref_acc_max = BC_R(2.0);
     c->ref_th_acc_max = BC_R(10.0);
     c->mpc_z_tol = BC_R(0.002);
+    c->rec_cp_lo = BC_R(0.06);
+    c->rec_cp_hi = BC_R(0.09);
+    c->rec_release_s = BC_R(0.5);
+    c->rec_lc_max_fwd = BC_R(5.0);
+    c->rec_lc_max_back = BC_R(2.0);
 }
 
 int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
@@ -71,6 +76,8 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
     c->h_ref = BC_R(0.9);
     c->th_ref = BC_PI_2;
     c->ref_init = 0;
+    c->recover = BC_R(0.0);
+    c->cp = BC_R(0.0);
     for (i = 0; i < 3; i++) { c->hf[i] = BC_R(0.0); c->tf[i] = BC_R(0.0); }
     c->s[0] = c->s[1] = BC_R(0.0);
     c->tick_count = 0u;
@@ -79,6 +86,7 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
                      &c->prob) != BC_OK)
         return BC_ERR_CONFIG;
     c->prob_h = c->h_ref;
+    c->lc_nom = c->prob.vmax[0];
     c->ws.valid = 0;
     /* Applied-input ring: one MPC window of solves, for the Delta-v cost. */
     n = (int)((cfg->mpc.dt * BC_R(1e6)) / ((real_t)cfg->tick_us * (real_t)cfg->mpc_period_ticks)
@@ -177,6 +185,17 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
     c->th_ref = in->th_ref;
     bc_model_eval(&c->cfg->model, c->q, c->qd, &c->kin);
     bc_alip_from_kin(&c->kin, c->s);
+    {
+        /* Capture point (m) against the recovery band; fast attack, slow release. */
+        const bc_alip_t *al = &c->prob.alip;
+        real_t cp = c->s[0] + c->s[1] / (al->m * al->z * al->omega);
+        real_t a = bc_clamp((bc_fabs(cp) - c->cfg->rec_cp_lo)
+                            / (c->cfg->rec_cp_hi - c->cfg->rec_cp_lo), BC_R(0.0), BC_R(1.0));
+        real_t fall = (real_t)c->cfg->tick_us * BC_R(1e-6) / c->cfg->rec_release_s;
+        c->recover = bc_isfinite(a) ? (a > c->recover - fall ? a : c->recover - fall)
+                                    : BC_R(0.0);
+        c->cp = bc_isfinite(cp) ? cp : BC_R(0.0);
+    }
     if (c->mode != BC_MODE_BALANCE || !c->ref_init) {
         /* (Re)start the filtered references from the measured posture. */
         c->hf[0] = c->kin.com[1]; c->hf[1] = c->kin.comd[1]; c->hf[2] = BC_R(0.0);
@@ -186,6 +205,10 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
         real_t dt = (real_t)c->cfg->tick_us * BC_R(1e-6);
         ref_filter(c->hf, c->h_ref, c->cfg->ref_omega, c->cfg->ref_acc_max, dt);
         ref_filter(c->tf, c->th_ref, c->cfg->ref_th_omega, c->cfg->ref_th_acc_max, dt);
+        /* In recovery the torso yields: its reference is pulled to the measured one. */
+        c->tf[0] += c->recover * (c->kin.th[2] - c->tf[0]);
+        c->tf[1] += c->recover * (c->kin.thd[2] - c->tf[1]);
+        c->tf[2] -= c->recover * c->tf[2];
     }
     /* seqlock write: odd while the snapshot is inconsistent */
     seq = c->snap_seq;
@@ -193,6 +216,8 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
     BC_BARRIER();
     c->snap.s[0] = c->s[0]; c->snap.s[1] = c->s[1];
     c->snap.h_ref = c->hf[0];
+    c->snap.recover = c->recover;
+    c->snap.cp = c->cp;
     c->snap.t_us = in->t_us;
     c->snap.valid = 1;
     BC_BARRIER();
@@ -222,6 +247,13 @@ void bc_ctrl_mpc_step(bc_ctrl_t *c) {
         if (bc_mpc_setup(&cfg->mpc, bc_model_total_mass(&cfg->model), cfg->model.g, snap.h_ref,
                          &c->prob) == BC_OK)
             c->prob_h = snap.h_ref;
+        c->lc_nom = c->prob.vmax[0];
+    }
+    /* Recovery widens the L_c bound (the ID-QP then realises L_c by the torso). A plan
+     * outside the new bound makes the warm start infeasible: the solve starts cold. */
+    {
+        real_t wide = snap.cp > BC_R(0.0) ? cfg->rec_lc_max_fwd : cfg->rec_lc_max_back;
+        c->prob.vmax[0] = snap.recover > BC_R(0.5) && wide > c->lc_nom ? wide : c->lc_nom;
     }
     warm = c->ws.valid;
     if (warm)
@@ -271,6 +303,7 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
         ref.lc_rate = (pl->v1[0] - pl->v0[0]) / cfg->mpc.dt;
         ref.ua_ref = pl->v0[1];
         for (i = 0; i < BC_NQ; i++) ref.u_prev[i] = c->tau[i];
+        ref.recover = c->recover;
         BC_MARK(idqp_begin);
         bc_idqp_solve(&cfg->idqp, &cfg->model, &c->kin, c->q, c->qd, &ref, &c->qp, &c->id);
         BC_MARK(idqp_end);

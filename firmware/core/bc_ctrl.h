@@ -67,6 +67,16 @@ typedef struct {
     real_t ref_acc_max;      /* |h_dd| of the filtered height reference (m/s^2) */
     real_t ref_th_acc_max;   /* |th_dd| of the filtered torso reference (rad/s^2) */
     real_t mpc_z_tol;        /* rebuild the MPC prediction when z moves this far (m) */
+    /* Recovery (hip strategy): with |capture point| from rec_cp_lo to rec_cp_hi (m) the
+     * ID-QP blends from nominal to recovery weights (bc_idqp_cfg_t), and the torso
+     * reference follows the measured torso, so it returns from wherever the recovery
+     * left it. The blend falls back at most 1/rec_release_s per second. */
+    real_t rec_cp_lo, rec_cp_hi;
+    real_t rec_release_s;
+    /* MPC L_c bound while the blend is above 1/2 (kg m^2/s), by the capture point's side:
+     * forward (cp > 0) the torso pitches forward into hip flexion, which has 2.6 rad of
+     * range at the nominal stance; backward only 1.4 rad of hip extension is left. */
+    real_t rec_lc_max_fwd, rec_lc_max_back;
 } bc_ctrl_cfg_t;
 
 void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c);
@@ -100,7 +110,7 @@ typedef struct {
     real_t grf[2];           /* ground force predicted by the ID-QP (N) */
 } bc_output_t;
 
-typedef struct { real_t s[BC_NS]; real_t h_ref; uint32_t t_us; int valid; } bc_snapshot_t;
+typedef struct { real_t s[BC_NS]; real_t h_ref; real_t recover; real_t cp; uint32_t t_us; int valid; } bc_snapshot_t;
 typedef struct { real_t v0[BC_NV]; real_t v1[BC_NV]; int code, iters; unsigned flags;
                  real_t grad_norm; uint32_t seq; } bc_plan_t;
 
@@ -121,6 +131,9 @@ typedef struct {
     real_t hf[3];                    /* height: value (m), rate (m/s), accel (m/s^2) */
     real_t tf[3];                    /* torso angle: rad, rad/s, rad/s^2 */
     int ref_init;
+    real_t recover;          /* recovery blend in [0, 1] */
+    real_t cp;               /* capture point of the last sample (m) */
+    real_t lc_nom;           /* the MPC's nominal L_c bound (kg m^2/s) */
     bc_kin_t kin;
     real_t s[BC_NS];
     real_t tau[BC_NQ];               /* last output */

@@ -6,6 +6,7 @@ void bc_idqp_cfg_default(bc_idqp_cfg_t *c) {
     c->k_l = BC_R(10.0);
     c->w_h = BC_R(1000.0); c->w_t = BC_R(1000.0);
     c->w_l = BC_R(0.1); c->w_ua = BC_R(1.0);
+    c->w_t_rec = BC_R(10.0); c->w_l_rec = BC_R(100.0); c->w_ua_rec = BC_R(1000.0);
     c->w_du = BC_R(1e-4);
     c->tau_max = BC_R(250.0);
     /* Margins below the real foot (mu 0.8, d_max 0.1 m) cover the bench's measurement of
@@ -47,6 +48,10 @@ void bc_idqp_solve(const bc_idqp_cfg_t *cfg, const bc_model_t *model, const bc_k
     real_t ones[BC_NQ] = { BC_R(1.0), BC_R(1.0), BC_R(1.0) };
     real_t fz0, fx0, fzr[BC_NQ], fxr[BC_NQ];
     int i, j, attempt, err = BC_OK;
+    real_t a = bc_clamp(ref->recover, BC_R(0.0), BC_R(1.0));
+    real_t w_t = cfg->w_t + a * (cfg->w_t_rec - cfg->w_t);
+    real_t w_l = cfg->w_l + a * (cfg->w_l_rec - cfg->w_l);
+    real_t w_ua = cfg->w_ua + a * (cfg->w_ua_rec - cfg->w_ua);
     out->flags = 0u;
     out->iters = 0;
 
@@ -56,9 +61,9 @@ void bc_idqp_solve(const bc_idqp_cfg_t *cfg, const bc_model_t *model, const bc_k
     add_task(qp, k->jc[1], k->jcdqd[1] - (ref->hdd_ref + cfg->kp_h * (ref->h_ref - k->com[1])
              + cfg->kd_h * (ref->hd_ref - k->comd[1])), cfg->w_h);
     add_task(qp, ones, -(ref->thdd_ref + cfg->kp_t * (ref->th_ref - k->th[2])
-             + cfg->kd_t * (ref->thd_ref - k->thd[2])), cfg->w_t);
-    add_task(qp, k->al, k->aldqd - (cfg->k_l * (ref->lc_ref - k->lc) + ref->lc_rate), cfg->w_l);
-    add_task(qp, k->d[0], k->h[0] + ref->ua_ref, cfg->w_ua);
+             + cfg->kd_t * (ref->thd_ref - k->thd[2])), w_t);
+    add_task(qp, k->al, k->aldqd - (cfg->k_l * (ref->lc_ref - k->lc) + ref->lc_rate), w_l);
+    add_task(qp, k->d[0], k->h[0] + ref->ua_ref, w_ua);
     for (i = 0; i < BC_NQ; i++) add_task(qp, k->d[i], k->h[i] - ref->u_prev[i], cfg->w_du);
 
     /* Ground force f = m (Jc qdd + Jc_dot qd + g z) = fr qdd + f0. */

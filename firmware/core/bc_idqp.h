@@ -19,7 +19,11 @@ typedef struct {
     real_t kp_h, kd_h;      /* height task gains (1/s^2, 1/s) */
     real_t kp_t, kd_t;      /* torso task gains (1/s^2, 1/s) */
     real_t k_l;             /* L_c tracking gain (1/s) */
-    real_t w_h, w_t, w_l, w_ua; /* task weights */
+    real_t w_h, w_t, w_l, w_ua; /* task weights, nominal */
+    /* Task weights in recovery (capture point near or past the toe/heel): the ankle
+     * torque and the planned L_c come first and the torso yields (hip strategy). The
+     * weights are blended by bc_idqp_ref_t.recover in [0, 1]. */
+    real_t w_t_rec, w_l_rec, w_ua_rec;
     real_t w_du;            /* torque-change weight (1/(N m)^2) */
     real_t tau_max;         /* torque limit (N m) */
     real_t mu;              /* friction used by the controller (below the real one) */
@@ -42,6 +46,7 @@ typedef struct {
     real_t lc_rate;         /* planned dL_c/dt (kg m^2/s^2) */
     real_t ua_ref;          /* planned ankle torque about +y (N m) */
     real_t u_prev[BC_NQ];   /* torques of the previous tick (N m) */
+    real_t recover;         /* 0 nominal weights .. 1 recovery weights */
 } bc_idqp_ref_t;
 
 /* Which constraint groups the returned solution honours. */

@@ -124,7 +124,43 @@ static void test_split_handoff(void) {
     BC_CHECK(torques_ok(&o));
 }
 
+/* Recovery blend: full at a capture point past rec_cp_hi (torso reference pulled to the
+ * measured torso, MPC L_c bound widened), released at exactly 1/rec_release_s per second,
+ * nominal again (bound restored) once released. */
+static void test_recovery_blend(void) {
+    bc_input_t in;
+    bc_output_t o;
+    real_t q[3], qn[3], step, lc_nom;
+    uint32_t s = 1u;
+    int k;
+    bc_ctrl_cfg_default(&cfg);
+    BC_CHECK(bc_model_stance(&cfg.model, BC_R(0.9), qn) == BC_OK);
+    for (k = 0; k < 3; k++) q[k] = qn[k];
+    q[0] -= BC_R(0.13);   /* shank tilted forward: COM about 0.11 m ahead, at rest */
+    BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
+    lc_nom = ctrl.prob.vmax[0];
+    BC_CHECK(lc_nom < cfg.rec_lc_max_fwd && lc_nom < cfg.rec_lc_max_back);
+    make_input(&in, s++, qn);
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(o.mode == BC_MODE_BALANCE && ctrl.recover == BC_R(0.0));
+    BC_CHECK(ctrl.prob.vmax[0] == lc_nom);
+    make_input(&in, s++, q);
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(ctrl.kin.com[0] > cfg.rec_cp_hi && ctrl.recover == BC_R(1.0));
+    BC_CHECK(ctrl.prob.vmax[0] == cfg.rec_lc_max_fwd);   /* cp > 0: forward */
+    BC_CHECK(bc_fabs(ctrl.tf[0] - ctrl.kin.th[2]) < BC_R(1e-6) && ctrl.tf[2] == BC_R(0.0));
+    BC_CHECK(o.faults == 0u && torques_ok(&o));
+    step = (real_t)cfg.tick_us * BC_R(1e-6) / cfg.rec_release_s;
+    make_input(&in, s++, qn);
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(bc_fabs(ctrl.recover - (BC_R(1.0) - step)) < BC_R(1e-5));
+    for (k = 0; k < 600; k++) { make_input(&in, s++, qn); bc_ctrl_step(&ctrl, &in, &o); }
+    BC_CHECK(ctrl.recover == BC_R(0.0) && ctrl.prob.vmax[0] == lc_nom);
+    BC_CHECK(o.mode == BC_MODE_BALANCE && o.faults == 0u && torques_ok(&o));
+}
+
 const bc_test_case_t bc_tests_ctrl[] = {
+    {"recovery_blend", test_recovery_blend},
     {"mode_machine", test_mode_machine}, {"faults_config", test_faults_config},
     {"split_handoff", test_split_handoff} };
-const int bc_tests_ctrl_count = 3;
+const int bc_tests_ctrl_count = 4;

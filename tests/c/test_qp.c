@@ -89,6 +89,7 @@ static void test_idqp_kkt(void) {
         ref.lc_rate = BC_R(0.0); ref.ua_ref = (real_t)bc_test_uniform(&seed, -30.0, 30.0);
         ref.hd_ref = ref.hdd_ref = ref.thd_ref = ref.thdd_ref = BC_R(0.0);
         for (i = 0; i < 3; i++) ref.u_prev[i] = k.h[i];
+        ref.recover = BC_R(0.0);
         bc_idqp_solve(&cfg, &m, &k, q, qd, &ref, &qp, &o);
         BC_CHECK(o.err == BC_OK);
         check_kkt(&qp);

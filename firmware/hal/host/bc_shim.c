@@ -53,6 +53,14 @@ int bc_shim_set(void *mem, const char *name, double value) {
     else if (!strcmp(name, "ref_th_acc_max")) s->cfg.ref_th_acc_max = v;
     else if (!strcmp(name, "ref_acc_max")) s->cfg.ref_acc_max = v;
     else if (!strcmp(name, "fall_cp_max")) s->cfg.fall_cp_max = v;
+    else if (!strcmp(name, "w_t_rec")) s->cfg.idqp.w_t_rec = v;
+    else if (!strcmp(name, "w_l_rec")) s->cfg.idqp.w_l_rec = v;
+    else if (!strcmp(name, "w_ua_rec")) s->cfg.idqp.w_ua_rec = v;
+    else if (!strcmp(name, "rec_cp_lo")) s->cfg.rec_cp_lo = v;
+    else if (!strcmp(name, "rec_cp_hi")) s->cfg.rec_cp_hi = v;
+    else if (!strcmp(name, "rec_lc_max_fwd")) s->cfg.rec_lc_max_fwd = v;
+    else if (!strcmp(name, "rec_lc_max_back")) s->cfg.rec_lc_max_back = v;
+    else if (!strcmp(name, "rec_release_s")) s->cfg.rec_release_s = v;
     else if (!strcmp(name, "iters")) s->cfg.mpc_iters_tick = (int)value;
     else return -1;
     return bc_ctrl_init(&s->ctrl, &s->cfg);
@@ -221,6 +229,7 @@ int bc_shim_idqp(const double *q, const double *qd, const double *refs, double *
     ref.hd_ref = ref.hdd_ref = ref.thd_ref = ref.thdd_ref = BC_R(0.0);
     ref.lc_rate = (real_t)refs[3]; ref.ua_ref = (real_t)refs[4];
     for (i = 0; i < BC_NQ; i++) ref.u_prev[i] = (real_t)refs[5 + i];
+    ref.recover = BC_R(0.0);
     bc_idqp_solve(&cfg, &m, &k, rq, rqd, &ref, &qp, &o);
     for (i = 0; i < 9; i++) G[i] = (double)qp.G[i];
     for (i = 0; i < 3; i++) { g[i] = (double)qp.g[i]; tau[i] = (double)o.tau[i]; qdd[i] = (double)o.qdd[i]; }
