@@ -6,9 +6,11 @@
   test isolates the height-variation behaviour.
 - EDT: the seed's 0.1 N x 0.01 s push at t = 20 s (here at 2 s) recovers to the nominal
   branch, both precisions.
-- RIST: the spec asks 100 % of 200 seeds (`make campaign`). Measured 86 % at the time of
-  writing (capture point starting at the toe); this 20-run check is a regression floor at
-  the measured rate, NOT the spec's bar, and says so when it fails.
+- RIST: the spec asks 100 % of 200 seeds (`make campaign`: 185 of 200 at the time of
+  writing). Some draws are outside the physical limit (tools/recoverability.py: no
+  trajectory within every limit reaches the stance, docs/recoverability.md). Here: runs
+  0-19 all pass except certified-unrecoverable ones, and six starts whose capture point
+  lies at or past the toe (they fell before the hip-strategy recovery blend) all pass.
 """
 from __future__ import annotations
 
@@ -70,19 +72,36 @@ def test_edt_recovers(prec: str) -> None:
     assert r["final_error"]["x_c_m"] < 0.005
 
 
-def test_rist_regression_floor() -> None:
+# rist.toml run indices that tools/recoverability.py certifies as outside the physical
+# limit (d_req > 0.1 m: no trajectory within every limit reaches the stance in 3 s).
+UNRECOVERABLE = {15}
+# Capture point at or past the toe at the start (0.09-0.12 m); each needs the hip strategy.
+HIP_STRATEGY = [3, 68, 87, 138, 162, 190]
+
+
+def _rist_runs(indices: list[int]) -> list[dict]:
     scn = scenario.load(scenario.__file__.replace("sim_bridge/scenario.py",
                                                   "tests/scenarios/rist.toml"))
     with cf.ProcessPoolExecutor(max_workers=2) as ex:
-        results = list(ex.map(run_one, [scn] * 20, range(20)))
-    ok = [r["success"] for r in results]
-    rate = sum(ok) / len(ok)
-    failing = [i for i, s in enumerate(ok) if not s]
+        results = list(ex.map(run_one, [scn] * len(indices), indices))
     # Successful runs meet every RIST bound after settling.
     for r in results:
         if r["success"]:
             e = r["max_error_after_settle"]
             assert e["x_c_m"] < 0.005 and e["h_m"] < 0.005 and e["torso_rad"] < 0.01
             assert r["settle_time_s"] is not None and r["settle_time_s"] <= 3.0
-    assert rate >= 0.8, (f"RIST regression: {rate:.0%} of 20 runs (floor 80 %, spec 100 %); "
-                         f"failing run indices {failing}")
+    return results
+
+
+def test_rist_first_20() -> None:
+    results = _rist_runs(list(range(20)))
+    failing = {r["run_index"] for r in results if not r["success"]}
+    assert failing <= UNRECOVERABLE, (
+        f"RIST: runs {sorted(failing - UNRECOVERABLE)} failed; only {sorted(UNRECOVERABLE)} "
+        "are outside the physical limit")
+
+
+def test_rist_hip_strategy() -> None:
+    results = _rist_runs(HIP_STRATEGY)
+    failing = [r["run_index"] for r in results if not r["success"]]
+    assert not failing, f"RIST starts at the toe fell or did not settle: {failing}"
