@@ -167,8 +167,11 @@ static int run_realtime(lcm_ctx_t *x, int fd) {
     bc_fw_t *fw = x->fw;
     const uint64_t period = fw->cfg.tick_us;
     uint64_t next = bc_hal_now_us() + period;
-    int64_t clock_offset = 0;  /* sample time minus local time, from the latest sample */
-    int have_offset = 0;
+    /* Watchdog time counts the ticks this loop ran without a new sample (as an MCU's
+     * timer ISR does), from the last sample's own time stamp. A stall of the whole
+     * process is then not taken for lost input; it shows as deadline misses. */
+    uint32_t last_t = 0u, idle = 0u;
+    int started = 0;
     while (!bc_fw_should_stop(fw)) {
         bc_hal_sleep_until_us(next);
         bc_fw_note_wake(fw, next, bc_hal_now_us());
@@ -176,14 +179,15 @@ static int run_realtime(lcm_ctx_t *x, int fd) {
         fw->n.ticks++;
         if (x->pending) {
             x->pending = 0;
-            clock_offset = x->last.utime - (int64_t)x->rx_local_us;
-            have_offset = 1;
+            last_t = (uint32_t)x->last.utime;
+            idle = 0u;
+            started = 1;
             step_on(x, &x->last);
-        } else if (have_offset) {
-            /* Watchdog time on the sender's clock, extrapolated with ours. */
-            bc_fw_no_input(fw, (uint32_t)(uint64_t)((int64_t)bc_hal_now_us() + clock_offset));
+        } else if (started) {
+            idle++;
+            bc_fw_no_input(fw, last_t + idle * (uint32_t)period);
         }
-        if (have_offset) publish_tick(x);  /* nothing to answer before the first sample */
+        if (started) publish_tick(x);  /* nothing to answer before the first sample */
         if (bc_hal_next_deadline(&next, period)) fw->n.deadline_miss++;
     }
     return 0;
