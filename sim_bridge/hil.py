@@ -39,6 +39,8 @@ Fault injection (applied to what the bench sends; seeded by --fault-seed):
 from __future__ import annotations
 
 import argparse
+import contextlib
+import gc
 import json
 import os
 import signal
@@ -46,6 +48,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -324,6 +327,26 @@ class RtScheduling:
             self._old = None
 
 
+@contextlib.contextmanager
+def no_gc_pauses(active: bool) -> Iterator[None]:
+    """Real-time runs: collect once, freeze what exists and disable the cyclic collector,
+    so no generation-2 collection (tens of ms on the bench's heap) lands inside a 1 ms
+    tick. A 30 s run's rows are acyclic and freed by reference counting."""
+    if not active:
+        yield
+        return
+    was = gc.isenabled()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+        if was:
+            gc.enable()
+
+
 def realtime_premise(bench_late_us: list[float] | np.ndarray,
                      fw: dict[str, Any] | None) -> dict[str, Any]:
     """Did the platform keep both 1 kHz loops going? Each side's worst tick lateness against
@@ -433,7 +456,7 @@ def main(argv: list[str]) -> int:
     tr = make_transport(a.transport, scn.controller, opts)
     rts = RtScheduling(a.rt_priority if a.mode == "realtime" else 0)
     try:
-        with rts:
+        with rts, no_gc_pauses(a.mode == "realtime"):
             result = run_scenario(scn, a.run_index, tr, a.out, plots=not a.no_plots,
                                   seed=a.seed)
     finally:

@@ -137,19 +137,41 @@ def _rist_ok(res: dict) -> None:
     assert res["joint_limit_hits"] == 0 and res["torque_over_limit"] == 0, res
 
 
+def _rt_attempt(out: Path, log: Path | None) -> dict:
+    """One real-time RIST run over LCM (5 % drops, 2 ms delay); its JSON, summary printed."""
+    args = [str(NETNS_RUN), PY, "-m", "sim_bridge", "hil", str(RIST), "--transport", "lcm",
+            "--mode", "realtime", "--duration", str(RIST_RT_S), "--run-index",
+            str(RIST_RT_INDEX), "--drop", "0.05", "--delay-ms", "2", "--rt-priority", "20",
+            "--out", str(out), "--no-plots"]
+    p = _run(args + (["--lcm-log", str(log)] if log else []), 300)
+    assert p.returncode == 0, _report(p)
+    res = _last_json(p)
+    hil = res["hil"]
+    fw = hil["firmware"]
+    print(f"realtime {out.name}: success {res['success']}, faults {res['faults']}, premise "
+          f"{hil['realtime_premise']}, scheduling {hil['rt_scheduling']} / firmware "
+          f"{fw['realtime']['rt_status']}\n  round trip us {hil['round_trip_us']}\n"
+          f"  bench lateness us {hil['bench_tick_lateness_us']}, misses "
+          f"{hil['bench_deadline_misses']}\n  firmware {fw['realtime']}\n"
+          f"  stale-command holds {hil['stale_command_holds']}, zero-torque ticks "
+          f"{hil['zero_torque_ticks']}, injected {hil['faults_injected']['dropped']} "
+          f"dropped / {hil['faults_injected']['delayed']} delayed")
+    return res
+
+
 def test_lcm_realtime_faults_rist(tmp_path):
     """RIST start RIST_RT_INDEX, 5 s, in real time over LCM with 5 % of the bench's messages
     dropped and every one delayed 2 ms: it passes RIST's criteria, as the in-process run
-    does; the run is logged with lcm-logger and its replay gives the live run.npz.
+    does.
 
     Real time needs a machine that keeps its 1 ms ticks. The bench and bc_fw run at
     SCHED_FIFO (--rt-priority, when permitted) and the run reports "realtime_premise": each
-    side's worst tick lateness under half the core's 20 ms watchdog (the other half is the
-    margin of the injected faults). A longer stall eats the watchdog whatever the
-    controller does; the build VM pauses as a whole for 20-95 ms every few seconds, even
-    idle and at SCHED_FIFO (measured, docs/hil.md), so such an attempt does not count: up
-    to RT_ATTEMPTS attempts, and a skip with the measured stalls if none kept the premise.
-    An attempt that kept it, or that passed anyway, must pass; the criteria are never
+    side's worst tick lateness under half the core's 20 ms watchdog. bc_fw's watchdog counts
+    the ticks it ran without a sample, so a pause of the whole machine (the build VM pauses
+    for 20-95 ms every few seconds, docs/hil.md) is not lost input; but the bench's
+    emulated plant still runs on with a stale command after such a pause. An attempt that
+    kept the premise, or that passed anyway, counts and must pass; up to RT_ATTEMPTS
+    attempts, and a skip with the measured stalls if none counted. The criteria are never
     relaxed."""
     inproc = tmp_path / "inproc"
     p = _run([PY, "-m", "sim_bridge", "run", str(RIST), "--duration", str(RIST_RT_S),
@@ -158,38 +180,39 @@ def test_lcm_realtime_faults_rist(tmp_path):
     _rist_ok(_last_json(p))
     stalls = []
     for attempt in range(RT_ATTEMPTS):
-        out = tmp_path / f"rt{attempt}"
-        log = tmp_path / f"rt{attempt}.lcmlog"
-        p = _run([str(NETNS_RUN), PY, "-m", "sim_bridge", "hil", str(RIST), "--transport",
-                  "lcm", "--mode", "realtime", "--duration", str(RIST_RT_S), "--run-index",
-                  str(RIST_RT_INDEX), "--drop", "0.05", "--delay-ms", "2", "--rt-priority",
-                  "20", "--out", str(out), "--no-plots", "--lcm-log", str(log)], 300)
-        assert p.returncode == 0, _report(p)
-        res = _last_json(p)
-        hil = res["hil"]
-        fw = hil["firmware"]
-        print(f"realtime attempt {attempt}: success {res['success']}, premise "
-              f"{hil['realtime_premise']}, scheduling {hil['rt_scheduling']} / firmware "
-              f"{fw['realtime']['rt_status']}\n  round trip us {hil['round_trip_us']}\n"
-              f"  bench lateness us {hil['bench_tick_lateness_us']}, misses "
-              f"{hil['bench_deadline_misses']}\n  firmware {fw['realtime']}\n"
-              f"  stale-command holds {hil['stale_command_holds']}, zero-torque ticks "
-              f"{hil['zero_torque_ticks']}, injected {hil['faults_injected']['dropped']} "
-              f"dropped / {hil['faults_injected']['delayed']} delayed")
-        if res["success"] or hil["realtime_premise"]["held"]:
+        res = _rt_attempt(tmp_path / f"rt{attempt}", None)
+        if res["success"] or res["hil"]["realtime_premise"]["held"]:
             break
-        stalls.append(hil["realtime_premise"])
+        stalls.append(res["hil"]["realtime_premise"])
     else:
         pytest.skip(f"the machine did not keep 1 ms ticks in {RT_ATTEMPTS} attempts "
                     f"(stalls over half the watchdog): {stalls}")
+    hil = res["hil"]
     assert hil["faults_injected"]["dropped"] > 0 and hil["faults_injected"]["delayed"] > 0
     _rist_ok(res)
-    r = _run([PY, "-m", "sim_bridge", "hil", "replay", str(log), "--scenario", str(RIST),
-              "--run-index", str(RIST_RT_INDEX), "--out", str(out / "replay"), "--no-plots"],
-             300)
-    assert r.returncode == 0, _report(r)
-    rp = _last_json(r)["replay"]
-    assert rp["complete"] and rp["records"] == res["ticks"], rp
+
+
+def test_lcm_realtime_log_replay(tmp_path):
+    """The same real-time run, logged with lcm-logger: replaying the log into the bench
+    gives the live run.npz exactly. lcm-logger is one more process on the machine, and
+    after a whole-machine pause it can miss records of the bench's catch-up burst (UDP);
+    a log with a gap cannot replay exactly, so up to RT_ATTEMPTS runs, and a skip with the
+    record counts if no log is complete."""
+    gaps = []
+    for attempt in range(RT_ATTEMPTS):
+        out, log = tmp_path / f"rt{attempt}", tmp_path / f"rt{attempt}.lcmlog"
+        res = _rt_attempt(out, log)
+        r = _run([PY, "-m", "sim_bridge", "hil", "replay", str(log), "--scenario", str(RIST),
+                  "--run-index", str(RIST_RT_INDEX), "--out", str(out / "replay"),
+                  "--no-plots"], 300)
+        assert r.returncode == 0, _report(r)
+        rp = _last_json(r)["replay"]
+        if rp["complete"] and rp["records"] == res["ticks"]:
+            break
+        gaps.append({"records": rp["records"], "ticks": res["ticks"],
+                     "complete": rp["complete"]})
+    else:
+        pytest.skip(f"lcm-logger missed records in all {RT_ATTEMPTS} logs: {gaps}")
     a, b = np.load(out / "run.npz"), np.load(out / "replay" / "run.npz")
     assert [k for k in a.files if not np.array_equal(a[k], b[k])] == []
 
