@@ -58,6 +58,7 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->rec_release_s = BC_R(0.5);
     c->rec_lc_max_fwd = BC_R(5.0);
     c->rec_lc_max_back = BC_R(2.0);
+    c->rec_dh_back = BC_R(0.1);
 }
 
 int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
@@ -203,7 +204,9 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
         c->ref_init = 1;
     } else {
         real_t dt = (real_t)c->cfg->tick_us * BC_R(1e-6);
-        ref_filter(c->hf, c->h_ref, c->cfg->ref_omega, c->cfg->ref_acc_max, dt);
+        ref_filter(c->hf, c->h_ref - (c->cp < BC_R(0.0) ? c->recover * c->cfg->rec_dh_back
+                                                        : BC_R(0.0)),
+                   c->cfg->ref_omega, c->cfg->ref_acc_max, dt);
         ref_filter(c->tf, c->th_ref, c->cfg->ref_th_omega, c->cfg->ref_th_acc_max, dt);
         /* In recovery the torso yields: its reference is pulled to the measured one. */
         c->tf[0] += c->recover * (c->kin.th[2] - c->tf[0]);

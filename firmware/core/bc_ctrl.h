@@ -77,6 +77,7 @@ typedef struct {
      * forward (cp > 0) the torso pitches forward into hip flexion, which has 2.6 rad of
      * range at the nominal stance; backward only 1.4 rad of hip extension is left. */
     real_t rec_lc_max_fwd, rec_lc_max_back;
+    real_t rec_dh_back;      /* backward recovery lowers the height reference this far (m) */
 } bc_ctrl_cfg_t;
 
 void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c);

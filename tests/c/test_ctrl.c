@@ -159,8 +159,35 @@ static void test_recovery_blend(void) {
     BC_CHECK(o.mode == BC_MODE_BALANCE && o.faults == 0u && torques_ok(&o));
 }
 
+/* Backward recovery (capture point behind the heel) lowers the height reference towards
+ * h_ref - rec_dh_back; a forward one leaves it alone. */
+static void test_recovery_squat(void) {
+    bc_input_t in;
+    bc_output_t o;
+    real_t q[3], qn[3];
+    uint32_t s = 1u;
+    int k, dir;
+    for (dir = -1; dir <= 1; dir += 2) {
+        bc_ctrl_cfg_default(&cfg);
+        BC_CHECK(cfg.rec_dh_back > BC_R(0.0));
+        BC_CHECK(bc_model_stance(&cfg.model, BC_R(0.9), qn) == BC_OK);
+        for (k = 0; k < 3; k++) q[k] = qn[k];
+        q[0] += (real_t)dir * BC_R(0.13);   /* dir -1: COM ahead; +1: COM behind the ankle */
+        BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
+        make_input(&in, s++, qn);
+        bc_ctrl_step(&ctrl, &in, &o);
+        BC_CHECK(bc_fabs(ctrl.hf[0] - BC_R(0.9)) < BC_R(1e-4));
+        for (k = 0; k < 100; k++) { make_input(&in, s++, q); bc_ctrl_step(&ctrl, &in, &o); }
+        BC_CHECK(ctrl.recover == BC_R(1.0) && (dir > 0 ? ctrl.cp < BC_R(0.0) : ctrl.cp > BC_R(0.0)));
+        if (dir > 0) BC_CHECK(ctrl.hf[0] < BC_R(0.9) - BC_R(0.005));
+        else BC_CHECK(bc_fabs(ctrl.hf[0] - BC_R(0.9)) < BC_R(1e-4));
+        BC_CHECK(torques_ok(&o));
+        s = 1u;
+    }
+}
+
 const bc_test_case_t bc_tests_ctrl[] = {
-    {"recovery_blend", test_recovery_blend},
+    {"recovery_blend", test_recovery_blend}, {"recovery_squat", test_recovery_squat},
     {"mode_machine", test_mode_machine}, {"faults_config", test_faults_config},
     {"split_handoff", test_split_handoff} };
-const int bc_tests_ctrl_count = 4;
+const int bc_tests_ctrl_count = 5;

@@ -9,8 +9,8 @@
 - RIST: the spec asks 100 % of 200 seeds (`make campaign`: 185 of 200 at the time of
   writing). Some draws are outside the physical limit (tools/recoverability.py: no
   trajectory within every limit reaches the stance, docs/recoverability.md). Here: runs
-  0-19 all pass except certified-unrecoverable ones, and six starts whose capture point
-  lies at or past the toe (they fell before the hip-strategy recovery blend) all pass.
+  0-19 all pass except certified-unrecoverable ones, and seven starts whose capture point
+  lies at or past the toe or heel (they fell before the recovery blend) all pass.
 """
 from __future__ import annotations
 
@@ -75,8 +75,9 @@ def test_edt_recovers(prec: str) -> None:
 # rist.toml run indices that tools/recoverability.py certifies as outside the physical
 # limit (d_req > 0.1 m: no trajectory within every limit reaches the stance in 3 s).
 UNRECOVERABLE = {15}
-# Capture point at or past the toe at the start (0.09-0.12 m); each needs the hip strategy.
-HIP_STRATEGY = [3, 68, 87, 138, 162, 190]
+# Capture point at or past the toe (0.09-0.12 m) or the heel (117: -0.10 m) at the start;
+# each fell before the recovery blend (hip strategy; squat backwards).
+HIP_STRATEGY = [3, 68, 87, 138, 162, 190, 117]
 
 
 def _rist_runs(indices: list[int]) -> list[dict]:

@@ -60,6 +60,7 @@ int bc_shim_set(void *mem, const char *name, double value) {
     else if (!strcmp(name, "rec_cp_hi")) s->cfg.rec_cp_hi = v;
     else if (!strcmp(name, "rec_lc_max_fwd")) s->cfg.rec_lc_max_fwd = v;
     else if (!strcmp(name, "rec_lc_max_back")) s->cfg.rec_lc_max_back = v;
+    else if (!strcmp(name, "rec_dh_back")) s->cfg.rec_dh_back = v;
     else if (!strcmp(name, "rec_release_s")) s->cfg.rec_release_s = v;
     else if (!strcmp(name, "iters")) s->cfg.mpc_iters_tick = (int)value;
     else return -1;
