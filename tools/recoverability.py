@@ -1,6 +1,8 @@
 """Can any trajectory recover a RIST initial state? (SPEC sections 2 and 9)
 
-For one RIST draw (q0, qd0) = (stance(0.9) + U(+-0.1) rad, U(+-0.1) rad/s) this asks
+For one RIST run (q0, qd0) -- run i of a bench scenario, drawn by the bench's own
+sim_bridge.scenario.load(path).draw(i) (numpy generator seeded with [scenario seed, i]),
+or an explicit --state -- this asks
 whether some trajectory of the full TPM, respecting the torque limits, the three foot
 conditions (f_z >= 0, |f_x| <= mu f_z, |tau_ankle| <= d_max f_z with f = m (c_dd + g z)),
 the joint limits and the links above ground, reaches the nominal stance at rest within T.
@@ -9,7 +11,7 @@ Transcription as in tools/physical_limit.py: joint accelerations linear between 
 nodes, so q and qd integrate exactly; torques by inverse dynamics, every path constraint
 at the nodes and at the interval midpoints, re-checked afterwards at the quarter points.
 
-Three NLPs per seed and horizon (one NLP structure, the relaxations are bounds):
+Three NLPs per run and horizon (one NLP structure, the relaxations are bounds):
   1. d_req: the smallest foot half-length d (free, other constraints hard) for which a
      trajectory exists. Recoverable iff d_req <= d_max = 0.1 m. Always feasible, so IPOPT
      converges to a (local) minimum; several initial guesses are tried.
@@ -22,8 +24,12 @@ A longer horizon is solved only if the shorter one fails (otherwise holding the 
 at rest afterwards is feasible; --solve-all solves it anyway). It is warm-started from
 the shorter solution padded with rest, among other starts.
 
-Usage: python tools/recoverability.py --seeds 3 11 13 0 1 2 [--T 3 10] [--N 150]
-N is the number of intervals per 3 s (h = 3 / N s for every horizon). Last line: JSON.
+Usage: python tools/recoverability.py --runs 47 166 98 [--scenario tests/scenarios/rist.toml]
+                                     [--T 3 10] [--N 150]
+       python tools/recoverability.py --state q0a q0b q0c qd0a qd0b qd0c [--T 3]
+--runs are the scenario's run indices (--seeds is an alias). N is the number of intervals
+per 3 s (h = 3 / N s for every horizon). Last line: JSON (with --json, also rewritten to
+the file after every run, so an interrupted sweep keeps what it finished).
 """
 
 from __future__ import annotations
@@ -53,12 +59,25 @@ MARGIN = {"d": -0.002, "mu": -0.01, "fz": -0.01, "tau": -2.0, "qlim": -0.005, "h
 SETTLE = (0.005, 0.005, 0.01)  # SPEC section 9 pass band: x_c, h, torso [m, m, rad]
 
 
-def rist_state(seed: int, p: TpmParams | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The RIST draw of SPEC section 9 (same generator calls as the bench)."""
-    rng = np.random.default_rng(seed)
-    q0 = nominal_stance(p) + rng.uniform(-0.1, 0.1, 3)
-    qd0 = rng.uniform(-0.1, 0.1, 3)
-    return q0, qd0
+DEFAULT_SCENARIO = Path(__file__).resolve().parents[1] / "tests" / "scenarios" / "rist.toml"
+
+
+def bench_state(scenario, index: int) -> tuple[np.ndarray, np.ndarray]:
+    """Run `index` of a bench scenario: the bench's own draw (Scenario.draw(index))."""
+    spec = scenario.draw(index)
+    return np.array(spec.q0, dtype=float), np.array(spec.qd0, dtype=float)
+
+
+def check_nominal(p: TpmParams, tol: float = 1e-9) -> float:
+    """|nominal_stance - sim_bridge NOMINAL_Q|_inf; raises if above tol (the terminal
+    state of the NLP must be the stance the bench draws around)."""
+    from sim_bridge.plant import NOMINAL_Q  # noqa: PLC0415 (needs the repo root)
+
+    err = float(np.abs(nominal_stance(p) - NOMINAL_Q).max())
+    if err > tol:
+        raise SystemExit(f"nominal_stance differs from sim_bridge NOMINAL_Q by {err:.3e} rad "
+                         f"(> {tol:g})")
+    return err
 
 
 def momentum_function(p: TpmParams) -> ca.Function:
@@ -455,13 +474,21 @@ def mujoco_replay(nlp: RecoveryNlp, x: np.ndarray, q0, qd0, source: str,
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", type=int, nargs="+", default=[3, 11, 13, 0, 1, 2])
+    src = ap.add_mutually_exclusive_group()
+    src.add_argument("--runs", "--seeds", dest="runs", type=int, nargs="+", default=None,
+                     help="run indices of --scenario, drawn with the bench's Scenario.draw "
+                          "(default: 0 1 2)")
+    src.add_argument("--state", type=float, nargs=6, default=None,
+                     metavar=("Q0A", "Q0B", "Q0C", "QD0A", "QD0B", "QD0C"),
+                     help="an explicit initial state (q0 [rad], qd0 [rad/s]) instead")
+    ap.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO,
+                    help="bench scenario whose runs are drawn (default tests/scenarios/rist.toml)")
     ap.add_argument("--T", type=float, nargs="+", default=[3.0, 10.0],
                     help="horizons [s], ascending; each warm-starts the next")
     ap.add_argument("--N", type=int, default=150, help="intervals per 3 s of horizon")
     ap.add_argument("--json", type=Path, default=None, help="also write the JSON here")
     ap.add_argument("--save-traj", type=Path, default=None,
-                    help="write the trajectories (t, q, qd, qdd per seed and horizon) to this .npz")
+                    help="write the trajectories (t, q, qd, qdd per run and horizon) to this .npz")
     ap.add_argument("--solve-all", action="store_true",
                     help="solve the longer horizons even when a shorter one recovered")
     ap.add_argument("--mujoco", action="store_true",
@@ -474,19 +501,34 @@ def main(argv: list[str] | None = None) -> int:
     mdl = build_model()
     p = mdl.p
     mom = momentum_function(p)
+    nom_err = check_nominal(p)
+    if args.state is not None:
+        cases = [("state", np.array(args.state[:3]), np.array(args.state[3:]))]
+        src_desc = {"state": list(args.state)}
+    else:
+        from sim_bridge.scenario import load  # noqa: PLC0415 (needs the repo root)
+
+        scen = load(args.scenario)
+        runs = args.runs if args.runs is not None else [0, 1, 2]
+        bad = [i for i in runs if not 0 <= i < scen.runs]
+        if bad:
+            raise SystemExit(f"run indices {bad} outside 0..{scen.runs - 1} of {args.scenario}")
+        cases = [(str(i), *bench_state(scen, i)) for i in runs]
+        src_desc = {"scenario": str(args.scenario), "scenario_seed": scen.seed,
+                    "draw": "sim_bridge.scenario.load(scenario).draw(run)"}
     horizons = sorted(args.T)
     nlps = [RecoveryNlp(T, cfg, mdl) for T in horizons]
     print(f"RIST recoverability: horizons {horizons} s, h = {3.0 / args.N:.4f} s, "
-          f"d_max = {p.d_max} m, mu = {p.mu}")
-    hdr = (f"{'seed':>4} {'cp [m]':>7} {'cpLIP':>7} {'ank':>4} {'T[s]':>5} {'d_req':>7} "
+          f"d_max = {p.d_max} m, mu = {p.mu}; |nominal_stance - NOMINAL_Q| = {nom_err:.1e}")
+    hdr = (f"{'run':>5} {'cp [m]':>7} {'cpLIP':>7} {'ank':>4} {'T[s]':>5} {'d_req':>7} "
            f"{'hard':>5} {'viol':>8} {'settle':>6} {'torso[rad]':>13} {'z_c [m]':>11} "
            f"{'fz/mg':>9} {'Lc':>11} {'t_sat':>5} {'time':>5}")
     print(hdr)
     print("-" * len(hdr))
-    out: dict = {"horizons_s": horizons, "N_per_3s": args.N, "d_max_m": p.d_max, "seeds": {}}
+    out: dict = {"horizons_s": horizons, "N_per_3s": args.N, "d_max_m": p.d_max, **src_desc,
+                 "nominal_err_rad": nom_err, "runs": {}}
     trajs: dict = {}
-    for seed in args.seeds:
-        q0, qd0 = rist_state(seed, p)
+    for run, q0, qd0 in cases:
         ci = capture_info(mom, p, q0, qd0)
         rec: dict = {"q0": q0.tolist(), "qd0": qd0.tolist(), "capture": asdict(ci)}
         prev = None
@@ -496,7 +538,7 @@ def main(argv: list[str] | None = None) -> int:
                 # afterwards (tau = G(q_nom), f = (0, m g), tau_ankle = 0) is feasible.
                 rec[f"T{nlp.T:g}"] = {"horizon_s": nlp.T, "recoverable": True,
                                       "implied_by_T": prev[0].T}
-                print(f"{seed:4d} {'':>20} {nlp.T:5.1f}  implied by the {prev[0].T:g} s "
+                print(f"{run:>5} {'':>20} {nlp.T:5.1f}  implied by the {prev[0].T:g} s "
                       f"solution (then hold the stance at rest)")
                 continue
             starts = [("blend1.0", nlp.blend_guess(q0, qd0, 1.0)),
@@ -518,7 +560,7 @@ def main(argv: list[str] | None = None) -> int:
             viol = (f"{max(r.check.viol_nodes, r.check.viol_mid, r.check.viol_quarter):8.1e}"
                     if r.check else "   slack")
             ank = "ok" if ci.ankle_only_ok else "NO"
-            print(f"{seed:4d} {ci.cp:7.4f} {ci.cp_lip:7.4f} {ank:>4} "
+            print(f"{run:>5} {ci.cp:7.4f} {ci.cp_lip:7.4f} {ank:>4} "
                   f"{nlp.T:5.1f} {r.d_req_m:7.4f} {'yes' if r.recoverable else 'NO':>5} {viol} "
                   f"{s.settle_s:6.2f} {s.torso_min_rad:+6.3f}/{s.torso_max_rad:+6.3f} "
                   f"{s.z_min_m:5.3f}/{s.z_max_m:5.3f} {s.fz_min_mg:4.2f}/{s.fz_max_mg:4.2f} "
@@ -528,7 +570,7 @@ def main(argv: list[str] | None = None) -> int:
             d.pop("x_dreq")
             if args.save_traj is not None:
                 _, Q, V, A = nlp.unpack(r.x)
-                trajs[f"s{seed}_T{nlp.T:g}"] = np.stack([Q, V, A])
+                trajs[f"r{run}_T{nlp.T:g}"] = np.stack([Q, V, A])
             rec[f"T{nlp.T:g}"] = d
             if r.mujoco is not None:
                 mj = r.mujoco
@@ -537,14 +579,13 @@ def main(argv: list[str] | None = None) -> int:
                       f"{mj.cop_max_m:.4f} m, max |fx|/fz {mj.fric_max:.3f}, track err "
                       f"{mj.track_err_max_rad:.1e} rad, final err "
                       f"{', '.join(f'{e:.1e}' for e in mj.final_err)}")
-        out["seeds"][str(seed)] = rec
+        out["runs"][run] = rec
+        if args.json is not None:  # after every run: an interrupted sweep keeps its results
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(out) + "\n")
     if args.save_traj is not None:
         np.savez(args.save_traj, **trajs)
-    line = json.dumps(out)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(line + "\n")
-    print(line)
+    print(json.dumps(out))
     return 0
 
 
