@@ -9,7 +9,7 @@
 - RIST: the spec asks 100 % of 200 seeds (`make campaign`: 185 of 200 at the time of
   writing). Some draws are outside the physical limit (tools/recoverability.py: no
   trajectory within every limit reaches the stance, docs/recoverability.md). Here: runs
-  0-19 all pass except certified-unrecoverable ones, and seven starts whose capture point
+  0-19 all pass except those found unrecoverable, and seven starts whose capture point
   lies at or past the toe or heel (they fell before the recovery blend) all pass.
 """
 from __future__ import annotations
@@ -72,8 +72,9 @@ def test_edt_recovers(prec: str) -> None:
     assert r["final_error"]["x_c_m"] < 0.005
 
 
-# rist.toml run indices that tools/recoverability.py certifies as outside the physical
-# limit (d_req > 0.1 m: no trajectory within every limit reaches the stance in 3 s).
+# rist.toml run indices that tools/recoverability.py finds outside the physical limit
+# (d_req > 0.1 m: the full-TPM optimisation within every limit needs more foot; a local
+# solve, so not a proof).
 UNRECOVERABLE = {15}
 # Capture point at or past the toe (0.09-0.12 m) or the heel (117: -0.10 m) at the start;
 # each fell before the recovery blend (hip strategy; squat backwards).
