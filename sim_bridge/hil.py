@@ -177,6 +177,49 @@ def firmware_args(exe: Path, transport: str, opts: HilOptions,
     return a
 
 
+class FirmwareHost:
+    """The firmware-process lifecycle shared by the LCM and CAN transports: one bc_fw per
+    run (or an attached one, kept across runs), started after the transport's own
+    per-run set-up and stopped with its JSON summary kept."""
+
+    transport_name = ""            # "lcm" or "can": bc_fw's --transport
+    opts: HilOptions
+    settings: ControllerSettings
+
+    def _host_init(self, settings: ControllerSettings, opts: HilOptions) -> None:
+        self.opts = opts
+        self.settings = settings
+        self.fw: FirmwareProcess | None = None
+        self.fw_summary: dict[str, Any] | None = None
+        self._stepped = True
+
+    def _keep_run(self, settings: ControllerSettings) -> bool:
+        """True when the current firmware (attached, or started and not yet stepped)
+        serves the next run as it is."""
+        self.settings = settings
+        return not self._stepped and (self.fw is not None or self.opts.attach)
+
+    def _start_fw(self, settings: ControllerSettings) -> None:
+        if not self.opts.attach:
+            exe = firmware_path(self.opts, settings)
+            if not exe.exists():
+                raise FileNotFoundError(f"{exe} is missing: run `make bc_fw`")
+            self.fw = FirmwareProcess(firmware_args(exe, self.transport_name, self.opts,
+                                                    settings))
+            self.fw.wait_ready(self.opts.start_timeout_s)
+
+    def _stop_fw(self) -> None:
+        if self.fw is not None:
+            s = self.fw.stop()
+            if s is not None:
+                self.fw_summary = s
+            self.fw = None
+            self._after_fw_stop()
+
+    def _after_fw_stop(self) -> None:
+        """Hook: what a transport collects once its firmware has exited."""
+
+
 class MotorHold:
     """What a motor driver applies: the last command, for at most `timeout_ms`, then zero
     (lock-step counts time in 1 ms steps, real-time on the wall clock)."""

@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from .hil import (REPO, FaultInjector, FirmwareProcess, HilOptions, WallClock, firmware_args,
-                  firmware_path, percentiles, realtime_premise)
+from .hil import (REPO, FaultInjector, FirmwareHost, HilOptions, WallClock, percentiles,
+                  realtime_premise)
 from .transport import ControllerSettings, StepInput, StepOutput
 
 DBC = REPO / "can" / "tpm.dbc"
@@ -119,7 +119,9 @@ def special_kind(data: bytes) -> str | None:
     return None
 
 
-class CanTransport:
+class CanTransport(FirmwareHost):
+    transport_name = "can"
+
     def __init__(self, settings: ControllerSettings, opts: HilOptions):
         import can
         import cantools
@@ -129,14 +131,10 @@ class CanTransport:
         self.m_reply = {m: self.db.get_message_by_frame_id(0x10 + m) for m in (1, 2, 3)}
         self.m_ref = self.db.get_message_by_frame_id(ID_REF)
         self.m_status = self.db.get_message_by_frame_id(ID_STATUS)
-        self.opts = opts
-        self.settings = settings
+        self._host_init(settings, opts)
         self.bus = can.Bus(interface="socketcan", channel=opts.can_if)
-        self.fw: FirmwareProcess | None = None
-        self.fw_summary: dict[str, Any] | None = None
         self.log = (CandumpWriter(opts.can_log, opts.can_if) if opts.can_log is not None
                     else None)
-        self._stepped = True
         self._init_run()
 
     # ------------------------------------------------------------ lifecycle
@@ -163,19 +161,13 @@ class CanTransport:
         self.qd = np.zeros(3)
 
     def reset(self, settings: ControllerSettings) -> None:
-        self.settings = settings
-        if not self._stepped and (self.fw is not None or self.opts.attach):
+        if self._keep_run(settings):
             return
         self._stop_fw()
         self._init_run()
         while self.bus.recv(0) is not None:     # stale frames of an earlier run
             pass
-        if not self.opts.attach:
-            exe = firmware_path(self.opts, settings)
-            if not exe.exists():
-                raise FileNotFoundError(f"{exe} is missing: run `make bc_fw`")
-            self.fw = FirmwareProcess(firmware_args(exe, "can", self.opts, settings))
-            self.fw.wait_ready(self.opts.start_timeout_s)
+        self._start_fw(settings)
         # The master puts the three drivers in motor mode first.
         deadline = time.perf_counter() + self.opts.start_timeout_s
         while not self.motor_mode.all():
@@ -188,19 +180,14 @@ class CanTransport:
         self.pending_reply[:] = True
         self._stepped = False
 
-    def _stop_fw(self) -> None:
-        if self.fw is not None:
-            s = self.fw.stop()
-            if s is not None:
-                self.fw_summary = s
-            self.fw = None
-            # collect the exit frames it sent on the way out
-            t_end = time.perf_counter() + 0.2
-            while time.perf_counter() < t_end:
-                f = self.bus.recv(0.02)
-                if f is None:
-                    break
-                self._on_frame(f, 0.0)
+    def _after_fw_stop(self) -> None:
+        # collect the exit frames it sent on the way out
+        t_end = time.perf_counter() + 0.2
+        while time.perf_counter() < t_end:
+            f = self.bus.recv(0.02)
+            if f is None:
+                break
+            self._on_frame(f, 0.0)
 
     def close(self) -> None:
         self._stop_fw()

@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from .hil import (REPO, FaultInjector, FirmwareProcess, HilOptions, MotorHold, WallClock,
-                  firmware_args, firmware_path, percentiles, realtime_premise)
+from .hil import (REPO, FaultInjector, FirmwareHost, HilOptions, MotorHold, WallClock,
+                  percentiles, realtime_premise)
 from .hil_replay import BenchRecord
 from .transport import ControllerSettings, StepInput, StepOutput
 
@@ -98,21 +98,19 @@ class LcmLogger:
                 self.proc.wait()
 
 
-class LcmTransport:
+class LcmTransport(FirmwareHost):
+    transport_name = "lcm"
+
     def __init__(self, settings: ControllerSettings, opts: HilOptions):
         import lcm
         self.tpm = _import_tpm()
-        self.opts = opts
-        self.settings = settings
+        self._host_init(settings, opts)
         self.lc = lcm.LCM(opts.lcm_url)
         p = opts.channel_prefix
         self.ch = dict(state=p + "STATE", cmd=p + "CMD", ref=p + "REF", status=p + "STATUS")
         self.subs = [self.lc.subscribe(self.ch["cmd"], self._on_cmd),
                      self.lc.subscribe(self.ch["status"], self._on_status)]
-        self.fw: FirmwareProcess | None = None
-        self.fw_summary: dict[str, Any] | None = None
         self.logger: LcmLogger | None = None
-        self._stepped = True
         self._init_run()
 
     # ------------------------------------------------------------ lifecycle
@@ -140,28 +138,15 @@ class LcmTransport:
         self._n_balance = 0
 
     def reset(self, settings: ControllerSettings) -> None:
-        self.settings = settings
-        if not self._stepped and (self.fw is not None or self.opts.attach):
+        if self._keep_run(settings):
             return
         self._stop_fw()
         self._init_run()
         if self.opts.lcm_log is not None and self.logger is None:
             self.logger = LcmLogger(Path(self.opts.lcm_log), self.opts.lcm_url, self.lc,
                                     self.opts.channel_prefix + "LOG_SYNC")
-        if not self.opts.attach:
-            exe = firmware_path(self.opts, settings)
-            if not exe.exists():
-                raise FileNotFoundError(f"{exe} is missing: run `make bc_fw`")
-            self.fw = FirmwareProcess(firmware_args(exe, "lcm", self.opts, settings))
-            self.fw.wait_ready(self.opts.start_timeout_s)
+        self._start_fw(settings)
         self._stepped = False
-
-    def _stop_fw(self) -> None:
-        if self.fw is not None:
-            s = self.fw.stop()
-            if s is not None:
-                self.fw_summary = s
-            self.fw = None
 
     def close(self) -> None:
         self._stop_fw()
