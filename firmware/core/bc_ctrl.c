@@ -169,6 +169,7 @@ static void sanitize(const bc_ctrl_t *c, real_t tau[BC_NQ]) {
 static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
     int rej = check_input(c, in), i;
     uint32_t seq;
+    const real_t dt = (real_t)c->cfg->tick_us * BC_R(1e-6);  /* tick (s) */
     out->reject = rej;
     if (rej != BC_REJ_NONE) {
         c->rejects[rej]++;
@@ -192,7 +193,7 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
         real_t cp = c->s[0] + c->s[1] / (al->m * al->z * al->omega);
         real_t a = bc_clamp((bc_fabs(cp) - c->cfg->rec_cp_lo)
                             / (c->cfg->rec_cp_hi - c->cfg->rec_cp_lo), BC_R(0.0), BC_R(1.0));
-        real_t fall = (real_t)c->cfg->tick_us * BC_R(1e-6) / c->cfg->rec_release_s;
+        real_t fall = dt / c->cfg->rec_release_s;
         c->recover = bc_isfinite(a) ? (a > c->recover - fall ? a : c->recover - fall)
                                     : BC_R(0.0);
         c->cp = bc_isfinite(cp) ? cp : BC_R(0.0);
@@ -203,7 +204,6 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
         c->tf[0] = c->kin.th[2]; c->tf[1] = c->kin.thd[2]; c->tf[2] = BC_R(0.0);
         c->ref_init = 1;
     } else {
-        real_t dt = (real_t)c->cfg->tick_us * BC_R(1e-6);
         ref_filter(c->hf, c->h_ref - (c->cp < BC_R(0.0) ? c->recover * c->cfg->rec_dh_back
                                                         : BC_R(0.0)),
                    c->cfg->ref_omega, c->cfg->ref_acc_max, dt);
@@ -299,7 +299,6 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
     out->plan[1] = pl->v0[1];
     if (c->mode == BC_MODE_BALANCE && fresh) {
         bc_idqp_ref_t ref;
-        real_t cp;
         ref.h_ref = c->hf[0]; ref.hd_ref = c->hf[1]; ref.hdd_ref = c->hf[2];
         ref.th_ref = c->tf[0]; ref.thd_ref = c->tf[1]; ref.thdd_ref = c->tf[2];
         ref.lc_ref = pl->v0[0];
@@ -325,8 +324,7 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
             c->sat_streak = sat ? c->sat_streak + 1 : 0;
             if (c->sat_streak >= cfg->sat_ticks_max) latch(c, BC_FAULT_SATURATED);
         }
-        cp = c->s[0] + c->s[1] / (c->prob.alip.m * c->prob.alip.z * c->prob.alip.omega);
-        c->fall_streak = bc_fabs(cp) > cfg->fall_cp_max ? c->fall_streak + 1 : 0;
+        c->fall_streak = bc_fabs(c->cp) > cfg->fall_cp_max ? c->fall_streak + 1 : 0;
         if (c->fall_streak >= cfg->fall_ticks_max) latch(c, BC_FAULT_FALLING);
         if (c->mode == BC_MODE_FAULT) damping(c, tau);
     } else if (c->mode == BC_MODE_BALANCE) {
