@@ -84,12 +84,16 @@ void bc_fw_step(bc_fw_t *fw, uint32_t seq, uint32_t t_us, const double q[3],
     bc_ctrl_step(&fw->ctrl, &in, &fw->out);
     note_tick(fw, t0);
     fw->n.steps++;
+    fw->last_step_t_us = t_us;
+    fw->idle_ticks = 0u;
 }
 
-void bc_fw_no_input(bc_fw_t *fw, uint32_t now_us) {
+void bc_fw_no_input(bc_fw_t *fw) {
     uint64_t t0 = bc_hal_now_us();
     bc_output_t prev = fw->out;
-    bc_ctrl_no_input(&fw->ctrl, now_us, &fw->out);
+    fw->idle_ticks++;
+    bc_ctrl_no_input(&fw->ctrl, fw->last_step_t_us + fw->idle_ticks * fw->cfg.tick_us,
+                     &fw->out);
     /* no_input leaves the MPC fields alone: keep the last tick's diagnostics */
     fw->out.mpc_code = prev.mpc_code;
     fw->out.mpc_iters = prev.mpc_iters;

@@ -87,6 +87,8 @@ typedef struct {
     double tick_us;            /* duration of the latest tick (us) */
     double tick_us_max;
     uint64_t t_start_us, t_last_rx_us;
+    uint32_t last_step_t_us;   /* time stamp of the latest stepped sample (us) */
+    uint32_t idle_ticks;       /* ticks run since then without a sample */
 } bc_fw_t;
 
 /* 0 accept, 1 duplicate, 2 stale (older seq or time stamp not advancing), 3 too far
@@ -97,10 +99,13 @@ void bc_fw_seq_accept(bc_fw_seq_t *s, int64_t seq, int64_t utime);
 int bc_fw_state_ok(const bc_fw_t *fw, const double q[3], const double qd[3]);
 /* Applies a reference (mode_request BC_MSG_REQ_*); 0 accepted, -1 out of range. */
 int bc_fw_set_ref(bc_fw_t *fw, double h_ref, double th_ref, int mode_request);
-/* One control tick on an accepted sample / without one; timed into the histogram. */
+/* One control tick on an accepted sample / without one; timed into the histogram.
+ * Without one, the core's watchdog time is the latest sample's time stamp plus the ticks
+ * run since (as an MCU's timer ISR counts): a pause of the whole process is a deadline
+ * miss, not lost input, while input that stops as bc_fw runs trips it on time. */
 void bc_fw_step(bc_fw_t *fw, uint32_t seq, uint32_t t_us, const double q[3],
                 const double qd[3]);
-void bc_fw_no_input(bc_fw_t *fw, uint32_t now_us);
+void bc_fw_no_input(bc_fw_t *fw);
 /* Real-time loops: the wake-up at `now_us` for the deadline `deadline_us`, into late_hist. */
 void bc_fw_note_wake(bc_fw_t *fw, uint64_t deadline_us, uint64_t now_us);
 /* 1 when the run should end (signal, --run-s, --idle-exit-s). */

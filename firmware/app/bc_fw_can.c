@@ -182,8 +182,6 @@ static int run_realtime(can_ctx_t *x) {
     bc_fw_t *fw = x->fw;
     const uint64_t period = fw->cfg.tick_us;
     uint64_t next = bc_hal_now_us() + period, last_enter = bc_hal_now_us();
-    /* Watchdog time counts the ticks run without a new reply set (see bc_fw_lcm.c). */
-    uint32_t last_t = 0u, idle = 0u;
     int started = 0;
     while (!bc_fw_should_stop(fw)) {
         uint64_t now;
@@ -195,14 +193,11 @@ static int run_realtime(can_ctx_t *x) {
         if (x->pending) {
             x->pending = 0;
             started = 1;
-            last_t = (uint32_t)now;
-            idle = 0u;
-            bc_fw_step(fw, x->sets, last_t, x->pq, x->pqd);
+            bc_fw_step(fw, x->sets, (uint32_t)now, x->pq, x->pqd);
             x->sets++;
             publish_tick(x);
         } else if (started) {
-            idle++;
-            bc_fw_no_input(fw, last_t + idle * (uint32_t)period);
+            bc_fw_no_input(fw);  /* watchdog time from bc_fw's tick count */
             publish_tick(x);  /* keep the drivers fed: they answer every command */
         } else if (now - last_enter > 100000u) {
             send_special(x, BC_MSG_SPECIAL_ENTER);

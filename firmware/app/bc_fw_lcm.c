@@ -30,7 +30,6 @@ typedef struct {
     int64_t ans_utime, ans_seq;/* sample the latest output answers */
     int64_t ref_utime;
     int have_ref;
-    uint64_t rx_local_us;      /* local time when `last` arrived */
 } lcm_ctx_t;
 
 /* 0 ok, else the counter already bumped. */
@@ -120,7 +119,6 @@ static void on_state(const lcm_recv_buf_t *rb, const char *ch, void *user) {
     if (x->pending) fw->n.superseded++;
     x->pending = 1;
     x->last = m;
-    x->rx_local_us = fw->t_last_rx_us;
 }
 
 static void on_ref(const lcm_recv_buf_t *rb, const char *ch, void *user) {
@@ -167,10 +165,6 @@ static int run_realtime(lcm_ctx_t *x, int fd) {
     bc_fw_t *fw = x->fw;
     const uint64_t period = fw->cfg.tick_us;
     uint64_t next = bc_hal_now_us() + period;
-    /* Watchdog time counts the ticks this loop ran without a new sample (as an MCU's
-     * timer ISR does), from the last sample's own time stamp. A stall of the whole
-     * process is then not taken for lost input; it shows as deadline misses. */
-    uint32_t last_t = 0u, idle = 0u;
     int started = 0;
     while (!bc_fw_should_stop(fw)) {
         bc_hal_sleep_until_us(next);
@@ -179,13 +173,10 @@ static int run_realtime(lcm_ctx_t *x, int fd) {
         fw->n.ticks++;
         if (x->pending) {
             x->pending = 0;
-            last_t = (uint32_t)x->last.utime;
-            idle = 0u;
             started = 1;
             step_on(x, &x->last);
         } else if (started) {
-            idle++;
-            bc_fw_no_input(fw, last_t + idle * (uint32_t)period);
+            bc_fw_no_input(fw);  /* watchdog time from bc_fw's tick count */
         }
         if (started) publish_tick(x);  /* nothing to answer before the first sample */
         if (bc_hal_next_deadline(&next, period)) fw->n.deadline_miss++;
