@@ -219,6 +219,25 @@ class FirmwareHost:
     def _after_fw_stop(self) -> None:
         """Hook: what a transport collects once its firmware has exited."""
 
+    # Sim-side faults on the firmware and the sensor; self.killed_at and self.frozen are
+    # reset with each run (the transports' _init_run).
+    def _maybe_kill(self, t_s: float) -> None:
+        k = self.opts.faults.kill_firmware_at
+        if k is not None and self.killed_at is None and t_s + 1e-12 >= k and self.fw:
+            self.fw.kill()
+            self.killed_at = t_s
+
+    def _sensed(self, q: Any, qd: Any, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The joint state the firmware is sent: the plant's, or frozen from
+        faults.freeze_sensor_at on."""
+        q, qd = np.asarray(q, float), np.asarray(qd, float)
+        fz = self.opts.faults.freeze_sensor_at
+        if fz is not None and t_s + 1e-12 >= fz:
+            if self.frozen is None:
+                self.frozen = (q.copy(), qd.copy())
+            q, qd = self.frozen
+        return q, qd
+
 
 class MotorHold:
     """What a motor driver applies: the last command, for at most `timeout_ms`, then zero

@@ -307,16 +307,8 @@ class CanTransport(FirmwareHost):
             self.reset(self.settings)
         self._stepped = True
         self.steps += 1
-        k = self.opts.faults.kill_firmware_at
-        if k is not None and self.killed_at is None and inp.t_s + 1e-12 >= k and self.fw:
-            self.fw.kill()
-            self.killed_at = inp.t_s
-        q, qd = np.asarray(inp.q, float), np.asarray(inp.qd, float)
-        fz = self.opts.faults.freeze_sensor_at
-        if fz is not None and inp.t_s + 1e-12 >= fz:
-            if self.frozen is None:
-                self.frozen = (q.copy(), qd.copy())
-            q, qd = self.frozen
+        self._maybe_kill(inp.t_s)
+        q, qd = self._sensed(inp.q, inp.qd, inp.t_s)
         self.q, self.qd = q.copy(), qd.copy()
         now_ms = inp.t_s * 1e3
         if self.opts.mode == "realtime":

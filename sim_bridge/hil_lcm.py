@@ -208,12 +208,7 @@ class LcmTransport(FirmwareHost):
             r.mode_request = 1 if inp.enable else 0
             self.lc.publish(self.ch["ref"], r.encode())   # references are not faulted
             self.last_ref = ref
-        q, qd = np.asarray(inp.q, float), np.asarray(inp.qd, float)
-        fz = self.opts.faults.freeze_sensor_at
-        if fz is not None and inp.t_s + 1e-12 >= fz:
-            if self.frozen is None:
-                self.frozen = (q.copy(), qd.copy())
-            q, qd = self.frozen
+        q, qd = self._sensed(inp.q, inp.qd, inp.t_s)
         m = t.joint_state_t()
         m.utime, m.seq = utime, int(inp.seq)
         m.q, m.qd = [float(x) for x in q], [float(x) for x in qd]
@@ -222,12 +217,6 @@ class LcmTransport(FirmwareHost):
             for k in sorted(self.sent_at)[:2048]:
                 del self.sent_at[k]
         self._publish(self.ch["state"], m.encode(), time.perf_counter())
-
-    def _maybe_kill(self, t_s: float) -> None:
-        k = self.opts.faults.kill_firmware_at
-        if k is not None and self.killed_at is None and t_s + 1e-12 >= k and self.fw:
-            self.fw.kill()
-            self.killed_at = t_s
 
     def _fw_dead(self) -> bool:
         return self.fw is not None and not self.fw.alive()
