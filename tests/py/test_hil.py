@@ -118,8 +118,8 @@ def test_lcm_lockstep_matches_inproc_bit_for_bit(tmp_path):
 
 
 # RIST start for the real-time test: run index 0 of tests/scenarios/rist.toml (seed 1),
-# chosen because the in-process run passes it (checked below); our controller still fails
-# RIST starts whose capture point is at the toe. 5 s: RIST must settle within 3 s, and
+# chosen because the in-process run passes it (checked below; 14 of the 200 starts fail
+# in-process, README). 5 s: RIST must settle within 3 s, and
 # the last 2 s show that it stays settled.
 RIST = REPO / "tests" / "scenarios" / "rist.toml"
 RIST_RT_INDEX = 0
@@ -194,10 +194,11 @@ def test_lcm_realtime_faults_rist(tmp_path):
 
 def test_lcm_realtime_log_replay(tmp_path):
     """The same real-time run, logged with lcm-logger: replaying the log into the bench
-    gives the live run.npz exactly. lcm-logger is one more process on the machine, and
-    after a whole-machine pause it can miss records of the bench's catch-up burst (UDP);
-    a log with a gap cannot replay exactly, so up to RT_ATTEMPTS runs, and a skip with the
-    record counts if no log is complete."""
+    gives the live run.npz exactly. Real-time logs can lack records (measured: 3-150 of
+    5000, in bursts of 3-20 consecutive ticks, also on an idle machine; where they are
+    lost between the bench's publish and lcm-logger's file is not known). A log with a gap
+    cannot replay exactly, so up to RT_ATTEMPTS runs, and a skip with the record counts if
+    no log is complete."""
     gaps = []
     for attempt in range(RT_ATTEMPTS):
         out, log = tmp_path / f"rt{attempt}", tmp_path / f"rt{attempt}.lcmlog"
