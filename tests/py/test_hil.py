@@ -21,6 +21,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hil_proc import last_json as _last_json
+from hil_proc import report as _report
+from hil_proc import run as _run
 
 REPO = Path(__file__).resolve().parents[2]
 NETNS_RUN = REPO / "tools" / "netns_run.sh"
@@ -45,29 +48,6 @@ SHORT_HVT = textwrap.dedent("""
 # Columns that must agree bit for bit between in-process and lock-step LCM runs.
 EXACT = ("q", "qd", "q_meas", "qd_meas", "tau", "tau_applied", "com", "mode", "faults",
          "mpc_code", "mpc_iters", "mpc_solved", "alip", "plan")
-
-
-def _run(args: list[str], timeout: float, stdin: str | None = None
-         ) -> subprocess.CompletedProcess:
-    try:
-        p = subprocess.run(args, capture_output=True, text=True, timeout=timeout,
-                           input=stdin, stdin=None if stdin is not None else subprocess.DEVNULL,
-                           cwd=REPO)
-    except subprocess.TimeoutExpired as e:
-        pytest.fail(f"{' '.join(args)} timed out\nstdout: {e.stdout!r}\nstderr: {e.stderr!r}")
-    return p
-
-
-def _report(p: subprocess.CompletedProcess) -> str:
-    return (f"command: {' '.join(map(str, p.args))}\nexit status: {p.returncode}\n"
-            f"--- stdout ---\n{p.stdout[-6000:]}\n--- stderr ---\n{p.stderr[-6000:]}")
-
-
-def _last_json(p: subprocess.CompletedProcess) -> dict:
-    for line in reversed(p.stdout.splitlines()):
-        if line.startswith("{"):
-            return json.loads(line)
-    pytest.fail(f"no JSON line in the output\n{_report(p)}")
 
 
 def _marker(p: subprocess.CompletedProcess, name: str) -> dict:

@@ -9,13 +9,15 @@ is checked in tests/py/test_hil.py, next to the VM run that writes it.
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import textwrap
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hil_proc import last_json as _last_json
+from hil_proc import report as _report
+from hil_proc import run as _run
 
 from sim_bridge.hil_can import can_bus_load, can_frame_bits, read_candump_log
 
@@ -37,26 +39,6 @@ SHORT_HVT = textwrap.dedent("""
     """)
 # Metadata that names the scenario, absent from a log replayed without --scenario.
 META = ("seed", "scenario_seed")
-
-
-def _run(args: list[str], timeout: float) -> subprocess.CompletedProcess:
-    try:
-        return subprocess.run(args, capture_output=True, text=True, timeout=timeout,
-                              stdin=subprocess.DEVNULL, cwd=REPO)
-    except subprocess.TimeoutExpired as e:
-        pytest.fail(f"{' '.join(args)} timed out\nstdout: {e.stdout!r}\nstderr: {e.stderr!r}")
-
-
-def _report(p: subprocess.CompletedProcess) -> str:
-    return (f"command: {' '.join(map(str, p.args))}\nexit status: {p.returncode}\n"
-            f"--- stdout ---\n{p.stdout[-4000:]}\n--- stderr ---\n{p.stderr[-4000:]}")
-
-
-def _last_json(p: subprocess.CompletedProcess) -> dict:
-    for line in reversed(p.stdout.splitlines()):
-        if line.startswith("{"):
-            return json.loads(line)
-    pytest.fail(f"no JSON line in the output\n{_report(p)}")
 
 
 def _differing(a, b, skip=()) -> list[str]:
