@@ -59,6 +59,8 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->rec_lc_max_fwd = BC_R(5.0);
     c->rec_lc_max_back = BC_R(2.0);
     c->rec_dh_back = BC_R(0.1);
+    c->rec_dh_fwd = BC_R(0.16);
+    c->rec_rise_v = BC_R(0.1);
 }
 
 int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
@@ -299,7 +301,14 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
     out->plan[1] = pl->v0[1];
     if (c->mode == BC_MODE_BALANCE && fresh) {
         bc_idqp_ref_t ref;
-        ref.h_ref = c->hf[0]; ref.hd_ref = c->hf[1]; ref.hdd_ref = c->hf[2];
+        /* Forward recovery: the knee push, continuous in the state: in proportion to the
+         * forward COM speed (m/s) and to where the capture point is in the band now (not
+         * the slowly released blend, so it cannot switch on when cp crosses zero). */
+        real_t rise = cfg->rec_rise_v > BC_R(0.0)
+            ? bc_clamp(c->kin.comd[0] / cfg->rec_rise_v, BC_R(0.0), BC_R(1.0)) : BC_R(1.0);
+        rise *= cfg->rec_dh_fwd * bc_clamp((c->cp - cfg->rec_cp_lo) / (cfg->rec_cp_hi - cfg->rec_cp_lo),
+                                           BC_R(0.0), BC_R(1.0));
+        ref.h_ref = c->hf[0] + rise; ref.hd_ref = c->hf[1]; ref.hdd_ref = c->hf[2];
         ref.th_ref = c->tf[0]; ref.thd_ref = c->tf[1]; ref.thdd_ref = c->tf[2];
         ref.lc_ref = pl->v0[0];
         ref.lc_rate = (pl->v1[0] - pl->v0[0]) / cfg->mpc.dt;

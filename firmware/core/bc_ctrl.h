@@ -77,6 +77,12 @@ typedef struct {
      * forward (cp > 0) the torso pitches forward into hip flexion, which has 2.6 rad of
      * range at the nominal stance; backward only 1.4 rad of hip extension is left. */
     real_t rec_lc_max_fwd, rec_lc_max_back;
+    /* Forward recovery with the COM moving forward raises the ID-QP's height target by
+     * recover * rec_dh_fwd (m), unfiltered, scaled by the COM velocity up to rec_rise_v
+     * (m/s): a knee push whose extra f_z lets the toe take more torque (the CoP target
+     * is relative to f_z, bc_idqp_cfg_t.ua_fz_rec). It fades as the COM stops, so the
+     * knee is not left straight, which would block the bow. */
+    real_t rec_dh_fwd, rec_rise_v;
     real_t rec_dh_back;      /* backward recovery lowers the height reference this far (m) */
 } bc_ctrl_cfg_t;
 

@@ -7,6 +7,7 @@ void bc_idqp_cfg_default(bc_idqp_cfg_t *c) {
     c->w_h = BC_R(1000.0); c->w_t = BC_R(1000.0);
     c->w_l = BC_R(0.1); c->w_ua = BC_R(1.0);
     c->w_t_rec = BC_R(10.0); c->w_l_rec = BC_R(100.0); c->w_ua_rec = BC_R(1000.0);
+    c->ua_fz_rec = BC_R(1.0);
     c->w_du = BC_R(1e-4);
     c->tau_max = BC_R(250.0);
     /* Margins below the real foot (mu 0.8, d_max 0.1 m) cover the bench's measurement of
@@ -63,7 +64,14 @@ void bc_idqp_solve(const bc_idqp_cfg_t *cfg, const bc_model_t *model, const bc_k
     add_task(qp, ones, -(ref->thdd_ref + cfg->kp_t * (ref->th_ref - k->th[2])
              + cfg->kd_t * (ref->thd_ref - k->thd[2])), w_t);
     add_task(qp, k->al, k->aldqd - (cfg->k_l * (ref->lc_ref - k->lc) + ref->lc_rate), w_l);
-    add_task(qp, k->d[0], k->h[0] + ref->ua_ref, w_ua);
+    {
+        /* In recovery the planned ankle torque (at f_z = m g) is a CoP: the target is
+         * ua_ref f_z / (m g), f_z linear in qdd, so a push up buys toe/heel torque. */
+        real_t s = a * cfg->ua_fz_rec * ref->ua_ref / (mt * model->g), row[BC_NQ];
+        for (j = 0; j < BC_NQ; j++) row[j] = k->d[0][j] + s * mt * k->jc[1][j];
+        add_task(qp, row, k->h[0] + ref->ua_ref * (BC_R(1.0) - a * cfg->ua_fz_rec)
+                 + s * mt * (k->jcdqd[1] + model->g), w_ua);
+    }
     for (i = 0; i < BC_NQ; i++) add_task(qp, k->d[i], k->h[i] - ref->u_prev[i], cfg->w_du);
 
     /* Ground force f = m (Jc qdd + Jc_dot qd + g z) = fr qdd + f0. */

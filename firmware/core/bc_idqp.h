@@ -24,6 +24,7 @@ typedef struct {
      * torque and the planned L_c come first and the torso yields (hip strategy). The
      * weights are blended by bc_idqp_ref_t.recover in [0, 1]. */
     real_t w_t_rec, w_l_rec, w_ua_rec;
+    real_t ua_fz_rec;       /* 0..1: in recovery the ankle target scales with f_z / (m g) */
     real_t w_du;            /* torque-change weight (1/(N m)^2) */
     real_t tau_max;         /* torque limit (N m) */
     real_t mu;              /* friction used by the controller (below the real one) */

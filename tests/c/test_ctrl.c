@@ -186,8 +186,43 @@ static void test_recovery_squat(void) {
     }
 }
 
+/* Forward recovery with the COM moving forward raises the ID-QP's height target by up to
+ * rec_dh_fwd (a knee push: f_z and with it the ankle torque grow); at rest, or backwards,
+ * it does not. Compared against the same controller with rec_dh_fwd = 0. */
+static void test_recovery_rise(void) {
+    bc_input_t in;
+    bc_output_t o[2];
+    real_t q[3], qn[3], mg;
+    int k, rise, moving;
+    for (moving = 0; moving <= 1; moving++) {
+        for (rise = 0; rise <= 1; rise++) {
+            bc_ctrl_cfg_default(&cfg);
+            BC_CHECK(cfg.rec_dh_fwd > BC_R(0.0) && cfg.rec_rise_v > BC_R(0.0));
+            if (!rise) cfg.rec_dh_fwd = BC_R(0.0);
+            BC_CHECK(bc_model_stance(&cfg.model, BC_R(0.9), qn) == BC_OK);
+            for (k = 0; k < 3; k++) q[k] = qn[k];
+            q[0] -= BC_R(0.13);   /* COM about 0.11 m ahead of the ankle */
+            BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
+            make_input(&in, 1u, q);
+            if (moving) in.qd[0] = BC_R(-0.5);   /* shank tipping forward: COM about +0.45 m/s */
+            bc_ctrl_step(&ctrl, &in, &o[rise]);
+            BC_CHECK(ctrl.recover == BC_R(1.0) && ctrl.cp > BC_R(0.0));
+            BC_CHECK(o[rise].faults == 0u && torques_ok(&o[rise]));
+        }
+        mg = bc_model_total_mass(&cfg.model) * cfg.model.g;
+        if (moving) {
+            BC_CHECK(ctrl.kin.comd[0] > cfg.rec_rise_v);
+            BC_CHECK(o[1].grf[1] > o[0].grf[1] + BC_R(0.2) * mg);
+            BC_CHECK(o[1].tau[0] > o[0].tau[0] + BC_R(1.0));   /* more toe torque (+2.7 N m) */
+        } else {
+            BC_CHECK(bc_fabs(o[1].grf[1] - o[0].grf[1]) < BC_R(1e-3) * mg);
+        }
+    }
+}
+
 const bc_test_case_t bc_tests_ctrl[] = {
     {"recovery_blend", test_recovery_blend}, {"recovery_squat", test_recovery_squat},
+    {"recovery_rise", test_recovery_rise},
     {"mode_machine", test_mode_machine}, {"faults_config", test_faults_config},
     {"split_handoff", test_split_handoff} };
-const int bc_tests_ctrl_count = 5;
+const int bc_tests_ctrl_count = 6;

@@ -103,7 +103,41 @@ static void test_idqp_kkt(void) {
     }
 }
 
+/* Recovery: the ankle target is a CoP, so with ua_fz_rec = 1 the realised ankle torque is
+ * -ua_ref f_z / (m g) while the height task accelerates the COM up (f_z > m g); with 0
+ * it is -ua_ref. */
+static void test_idqp_cop_target(void) {
+    static bc_qp_t qp;
+    bc_model_t m;
+    bc_idqp_cfg_t cfg;
+    bc_kin_t k;
+    bc_idqp_ref_t ref;
+    bc_idqp_out_t o;
+    real_t q[3], qd[3] = { BC_R(0.0), BC_R(0.0), BC_R(0.0) }, mg;
+    int i, on;
+    bc_model_default(&m);
+    mg = bc_model_total_mass(&m) * m.g;
+    BC_CHECK(bc_model_stance(&m, BC_R(0.9), q) == BC_OK);
+    bc_model_eval(&m, q, qd, &k);
+    for (on = 0; on <= 1; on++) {
+        bc_idqp_cfg_default(&cfg);
+        cfg.ua_fz_rec = (real_t)on;
+        ref.h_ref = BC_R(0.93); ref.th_ref = k.th[2]; ref.lc_ref = BC_R(0.0);
+        ref.lc_rate = BC_R(0.0); ref.ua_ref = BC_R(-30.0);
+        ref.hd_ref = ref.hdd_ref = ref.thd_ref = ref.thdd_ref = BC_R(0.0);
+        for (i = 0; i < 3; i++) ref.u_prev[i] = k.h[i];
+        ref.recover = BC_R(1.0);
+        bc_idqp_solve(&cfg, &m, &k, q, qd, &ref, &qp, &o);
+        BC_CHECK(o.err == BC_OK && o.flags == 0u);
+        BC_CHECK(o.f[1] > BC_R(1.1) * mg);
+        /* ua_ref is about +y on the robot: the ankle joint torque is -ua_ref */
+        if (on) BC_CHECK(bc_fabs(o.tau[0] + ref.ua_ref * o.f[1] / mg) < BC_R(0.3));
+        else BC_CHECK(bc_fabs(o.tau[0] + ref.ua_ref) < BC_R(0.3));
+        BC_CHECK(bc_fabs(o.tau[0]) <= cfg.d_foot * o.f[1] + BC_R(1e-2));
+    }
+}
+
 const bc_test_case_t bc_tests_qp[] = {
     {"random_kkt", test_qp_random_kkt}, {"infeasible", test_qp_infeasible},
-    {"idqp_kkt", test_idqp_kkt} };
-const int bc_tests_qp_count = 3;
+    {"idqp_kkt", test_idqp_kkt}, {"idqp_cop_target", test_idqp_cop_target} };
+const int bc_tests_qp_count = 4;

@@ -56,6 +56,9 @@ int bc_shim_set(void *mem, const char *name, double value) {
     else if (!strcmp(name, "w_t_rec")) s->cfg.idqp.w_t_rec = v;
     else if (!strcmp(name, "w_l_rec")) s->cfg.idqp.w_l_rec = v;
     else if (!strcmp(name, "w_ua_rec")) s->cfg.idqp.w_ua_rec = v;
+    else if (!strcmp(name, "ua_fz_rec")) s->cfg.idqp.ua_fz_rec = v;
+    else if (!strcmp(name, "rec_dh_fwd")) s->cfg.rec_dh_fwd = v;
+    else if (!strcmp(name, "rec_rise_v")) s->cfg.rec_rise_v = v;
     else if (!strcmp(name, "rec_cp_lo")) s->cfg.rec_cp_lo = v;
     else if (!strcmp(name, "rec_cp_hi")) s->cfg.rec_cp_hi = v;
     else if (!strcmp(name, "rec_lc_max_fwd")) s->cfg.rec_lc_max_fwd = v;
