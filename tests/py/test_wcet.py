@@ -73,7 +73,9 @@ def test_numbers_sane(report: dict) -> None:
         assert t["ctrl_state_bytes"] <= t["ram_bytes"] < 65536
         assert 1024 < t["text_bytes"] < 262144
         # Same inputs, same algorithm: the torques agree with the host builds.
-        assert t["max_torque_diff_same_prec_nm"] < (1e-2 if name == "m4f-f32" else 1e-6)
+        assert t["torque_excess_same_prec_nm"] < (1e-2 if name == "m4f-f32" else 1e-6)
+        if name == "m7-f64":
+            assert t["max_torque_diff_same_prec_nm"] < 1e-6
         assert t["max_torque_diff_nm"] < 250.0
     # float64 uses more controller state than float32.
     assert (report["targets"]["m7-f64"]["ctrl_state_bytes"]
@@ -84,3 +86,28 @@ def test_ticks_csv(report: dict) -> None:
     for name in report["targets"]:
         lines = (REPORT.parent / f"ticks_{name}.csv").read_text().splitlines()
         assert len(lines) == 201 and lines[0].startswith("tick,scenario,window,t_s")
+
+
+def test_rounding_envelope_excess() -> None:
+    """The same-precision check passes a difference inside twice the host's rounding
+    envelope (nearby ticks of the same window) and flags one outside it."""
+    import wcet
+    labels = [dict(scenario="s", window=0 if i < 20 else 1, t_s=i * 1e-3) for i in range(40)]
+    host = [[1.0, 2.0, 3.0] for _ in range(40)]
+    env = [[1e-3, 1e-3, 1e-3] for _ in range(40)]
+    env[10] = [0.1, 0.1, 0.1]            # a flickering, ill-conditioned tick
+    env[19] = [0.1, 0.1, 0.1]            # the last of window 0
+
+    def ticks(off: dict[int, float]) -> list:
+        return [wcet.TickOut(1, 2, 1, 2, 1, 0, [1.0 + off.get(i, 0.0), 2.0, 3.0])
+                for i in range(40)]
+    # 0.15 N m three ticks after the spiky one: inside 2 x 0.1
+    assert wcet._excess(ticks({13: 0.15}), host, env, labels)["max_nm"] <= 0.0
+    # 0.05 N m where the envelope is 1e-3: more than 5 ticks from a spike, or 1 tick from
+    # one in another window
+    r = wcet._excess(ticks({30: 0.05}), host, env, labels)
+    assert abs(r["max_nm"] - (0.05 - 2e-3)) < 1e-12 and r["worst"]["tick"] == 30
+    assert wcet._excess(ticks({20: 0.05}), host, env, labels)["max_nm"] > 0.04
+    assert wcet._excess(ticks({18: 0.05}), host, env, labels)["max_nm"] <= 0.0
+    # double: no envelope, the plain difference
+    assert abs(wcet._excess(ticks({3: 1e-5}), host, None, labels)["max_nm"] - 1e-5) < 1e-15

@@ -43,6 +43,7 @@ PUSH_S = 0.02            # push duration (s)
 TH_REF = math.pi / 2
 MPC_F_RELAXED = 1        # BC_MPC_F_RELAXED
 MODE_BALANCE, MODE_FAULT = 2, 3
+ULP_REPLICAS = 3          # float32 rounding envelope: replicas with the angles 1 ulp off
 
 
 @dataclass
@@ -75,6 +76,7 @@ class Window:
     ticks: list[Tick]
     host_tau: list[list[float]] = field(default_factory=list)
     host_tau_float: list[list[float]] = field(default_factory=list)
+    host_tau_float_env: list[list[float]] = field(default_factory=list)
     host_iters: list[int] = field(default_factory=list)
     host_mode: list[int] = field(default_factory=list)
     host_mpc_flags: list[int] = field(default_factory=list)
@@ -136,14 +138,29 @@ def push_limit(sim: Sim, q_nom: np.ndarray, sign: int, t_push: float, j_max: int
 
 def replay_host(w: Window) -> None:
     """Fresh host controllers over the window's inputs: the reference torques (double),
-    and those of the host float build (to tell precision from target effects)."""
+    those of the host float build (to tell precision from target effects), and the
+    rounding envelope of the host float build: per tick and joint, the largest torque
+    change of ULP_REPLICAS replicas whose joint angles are one float32 ulp off (+1, -1,
+    and a fixed pseudo-random sign per tick and joint). That is how far float32 rounding
+    alone moves the closed-loop controller's torques, ticks of state included."""
     c, cf = Controller("double"), Controller("float")
+    reps = [Controller("float") for _ in range(ULP_REPLICAS)]
+    rng = np.random.default_rng(12345)
     for tk in w.ticks:
         args = (tk.seq, tk.t_us, np.array(tk.q), np.array(tk.qd), tk.h_ref, tk.th_ref,
                 bool(tk.enable))
         o = Controller.unpack(c.step(*args))
         w.host_tau.append([float(x) for x in o["tau"]])
-        w.host_tau_float.append([float(x) for x in Controller.unpack(cf.step(*args))["tau"]])
+        tf = np.array(Controller.unpack(cf.step(*args))["tau"], dtype=float)
+        w.host_tau_float.append([float(x) for x in tf])
+        q32 = np.array(tk.q, dtype=np.float32)
+        signs = (np.ones(3), -np.ones(3), rng.choice([-1.0, 1.0], 3))
+        env = np.zeros(3)
+        for rep, sg in zip(reps, signs):
+            q_ulp = np.nextafter(q32, (sg * np.inf).astype(np.float32)).astype(float)
+            tu = Controller.unpack(rep.step(args[0], args[1], q_ulp, *args[3:]))["tau"]
+            env = np.maximum(env, np.abs(np.array(tu, dtype=float) - tf))
+        w.host_tau_float_env.append([float(x) for x in env])
         w.host_iters.append(o["mpc_iters"])
         w.host_mode.append(o["mode"])
         w.host_mpc_flags.append(o["mpc_flags"])
@@ -244,16 +261,18 @@ def write_header(windows: list[Window], path: Path) -> None:
 
 
 def write_json(windows: list[Window], meta: dict, path: Path) -> None:
-    labels, tau, tau_f, iters, wins = [], [], [], [], []
+    labels, tau, tau_f, tau_u, iters, wins = [], [], [], [], [], []
     for i, w in enumerate(windows):
         wins.append(dict(scenario=w.scenario, t0_s=w.t0_s, n=len(w.ticks)))
         for k, t in enumerate(w.ticks):
             labels.append(dict(scenario=w.scenario, window=i, t_s=round(t.t_us * 1e-6, 6)))
             tau.append(w.host_tau[k])
             tau_f.append(w.host_tau_float[k])
+            tau_u.append(w.host_tau_float_env[k])
             iters.append(w.host_iters[k])
     path.write_text(json.dumps(dict(windows=wins, labels=labels, host_tau=tau,
-                                    host_tau_float=tau_f, host_iters=iters, meta=meta)))
+                                    host_tau_float=tau_f, host_tau_float_env=tau_u,
+                                    host_iters=iters, meta=meta)))
 
 
 def main(argv: list[str] | None = None) -> int:

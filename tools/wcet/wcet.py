@@ -258,13 +258,46 @@ def _diff(ticks: list[TickOut], ref: list, labels: list[dict]) -> dict:
                 per_scenario={s: float(f"{v:.3g}") for s, v in per.items()})
 
 
+ENV_TICKS = 5   # rounding envelope: +-5 ticks (5 ms)
+
+
+def _excess(ticks: list[TickOut], same: list, env1: list | None, labels: list[dict]) -> dict:
+    """Per tick, |tau - host same| beyond twice the host's float32 rounding envelope
+    (record_corpus.replay_host: the torque change of host replicas whose joint angles are
+    one ulp off; None: no envelope, double). Where the problem is ill-conditioned
+    (recovery: the ankle weight of 1000, torques on their limits) one rounding moves a
+    torque by ~0.1 N m on the host itself; there the target may differ as much.
+    Elsewhere the envelope is ~1e-3 N m, so a target error stands out."""
+    host = np.array(same, dtype=float)
+    dev = np.array([t.tau for t in ticks], dtype=float)
+    env = np.zeros_like(host)
+    if env1 is not None:
+        # The sensitivity flickers from tick to tick (measured: 0.14 -> 0.004 -> 0.13 N m
+        # on the knee in push_+15 as the active set toggles), so the envelope of a tick is
+        # the largest within +-ENV_TICKS ticks of the same window.
+        e1 = np.array(env1, dtype=float)
+        win = np.array([lab["window"] for lab in labels])
+        for i in range(len(e1)):
+            lo, hi = max(0, i - ENV_TICKS), min(len(e1), i + ENV_TICKS + 1)
+            env[i] = 2.0 * e1[lo:hi][win[lo:hi] == win[i]].max(axis=0)
+    exc = (np.abs(dev - host) - env).max(axis=1)
+    k = int(np.argmax(exc))
+    return dict(max_nm=float(exc[k]), worst=labels[k] | dict(tick=k),
+                envelope_max_nm=float(np.max(env)))
+
+
 def agreement(ticks: list[TickOut], corpus: dict, real_bytes: int) -> dict:
     """Against the host double torques (the asserted number) and against the host build
-    of the same precision (separates target/libm effects from float32 effects)."""
-    same = corpus["host_tau_float"] if real_bytes == 4 else corpus["host_tau"]
+    of the same precision (separates target/libm effects from float32 effects), also as
+    the excess over the host's rounding envelope."""
+    f32 = real_bytes == 4
+    same = corpus["host_tau_float"] if f32 else corpus["host_tau"]
     dbl = _diff(ticks, corpus["host_tau"], corpus["labels"])
     return dict(max_torque_diff_nm=dbl["max_nm"], worst=dbl["worst"], vs_host_double=dbl,
-                vs_host_same_precision=_diff(ticks, same, corpus["labels"]))
+                vs_host_same_precision=_diff(ticks, same, corpus["labels"]),
+                excess_same_precision=_excess(ticks, same,
+                                              corpus["host_tau_float_env"] if f32 else None,
+                                              corpus["labels"]))
 
 
 def write_ticks_csv(path: Path, ticks: list[TickOut], corpus: dict, cap: int) -> None:
@@ -319,6 +352,7 @@ def run_target(t: Target, plugin: Path, corpus: dict, timeout: float,
         text_bytes=sz["text_bytes"], lib_text_bytes=sz["lib_text_bytes"],
         max_torque_diff_nm=ag["max_torque_diff_nm"],
         max_torque_diff_same_prec_nm=ag["vs_host_same_precision"]["max_nm"],
+        torque_excess_same_prec_nm=ag["excess_same_precision"]["max_nm"],
         mpc_every_balance_tick=all(x.mpc_solved for x in balance),
         balance_ticks=len(balance),
         iters_hist={str(k): sum(1 for x in ticks if x.mpc_solved and x.iters == k)
@@ -351,7 +385,8 @@ ROWS = [("tick_max_insns", "tick max (insns)"), ("tick_p99_insns", "tick p99 (in
         ("stack_measured_bytes", "  painted (B)"), ("ram_bytes", "RAM (B)"),
         ("text_bytes", ".text core (B)"), ("lib_text_bytes", ".text libm/libc (B)"),
         ("max_torque_diff_nm", "|tau - host f64| (N m)"),
-        ("max_torque_diff_same_prec_nm", "|tau - host same| (N m)")]
+        ("max_torque_diff_same_prec_nm", "|tau - host same| (N m)"),
+        ("torque_excess_same_prec_nm", "  beyond 2x rounding envelope")]
 
 
 def table(report: dict, budgets: dict) -> str:
@@ -382,7 +417,10 @@ def table(report: dict, budgets: dict) -> str:
         lines.append(f"{n}: torque diff vs host double worst at {_where(a['worst'])} "
                      f"({a['vs_host_double']['ticks_over_0p1_nm']} ticks > 0.1 N m); vs the "
                      f"host build of the same precision "
-                     f"{a['vs_host_same_precision']['max_nm']:.3g} N m")
+                     f"{a['vs_host_same_precision']['max_nm']:.3g} N m, at most "
+                     f"{a['excess_same_precision']['max_nm']:.3g} N m beyond twice the "
+                     f"host's rounding envelope (envelope max "
+                     f"{a['excess_same_precision']['envelope_max_nm']:.3g} N m)")
     return "\n".join(lines)
 
 
