@@ -6,7 +6,10 @@
   test isolates the height-variation behaviour.
 - EDT: the seed's 0.1 N x 0.01 s push at t = 20 s (here at 2 s) recovers to the nominal
   branch, both precisions.
-- RIST: the spec asks 100 % of 200 seeds (`make campaign`: 185 of 200 at the time of
+- Push: an impulse of 0.9 x the physical limit (tools/physical_limit.py at N = 200,
+  stored in tests/vectors/physical_limit.json; test_physical_limit.py ties it to the tool)
+  on the torso is recovered in each direction: the push-sweep goal without the bisection.
+- RIST: the spec asks 100 % of 200 seeds (`make campaign`: 186 of 200 at the time of
   writing). Some draws are outside the physical limit (tools/recoverability.py: no
   trajectory within every limit reaches the stance, docs/recoverability.md). Here: runs
   0-19 all pass except those found unrecoverable, and seven starts whose capture point
@@ -15,11 +18,13 @@
 from __future__ import annotations
 
 import concurrent.futures as cf
+import json
+from pathlib import Path
 
 import pytest
 
 from sim_bridge import scenario
-from sim_bridge.campaign import run_one
+from sim_bridge.campaign import probe_push, run_one
 
 HVT = """
 kind = "hvt"
@@ -79,6 +84,21 @@ UNRECOVERABLE = {15}
 # Capture point at or past the toe (0.09-0.12 m) or the heel (117: -0.10 m) at the start;
 # each fell before the recovery blend (hip strategy; squat backwards).
 HIP_STRATEGY = [3, 68, 87, 138, 162, 190, 117]
+
+
+PHYS_LIMIT = Path(__file__).resolve().parents[1] / "vectors" / "physical_limit.json"
+
+
+@pytest.mark.parametrize("direction", [1, -1], ids=["pos", "neg"])
+def test_push_at_090_of_physical_limit(direction: int) -> None:
+    lim = json.loads(PHYS_LIMIT.read_text())
+    limit = abs(lim["limit_pos_ns" if direction > 0 else "limit_neg_ns"])
+    scn = scenario.load(scenario.__file__.replace("sim_bridge/scenario.py",
+                                                  "tests/scenarios/push.toml"))
+    r = probe_push(scn, 0.9 * limit, direction)
+    assert r["recovered"], (f"{0.9 * limit:.2f} N s ({direction:+d}) = 0.9 x the physical "
+                            f"limit {limit:.2f} N s not recovered: {r}")
+    assert r["recovery_time_s"] is not None and r["recovery_time_s"] <= 3.0
 
 
 def _rist_runs(indices: list[int]) -> list[dict]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from pathlib import Path
@@ -157,6 +158,19 @@ def test_coarse_limit(coarse_solution):
           f"{res.iterations} iterations, {res.solve_time_s:.1f} s")
     assert res.converged, res.status
     assert 0.5 * J_ank < res.impulse_ns < 100.0
+
+
+def test_stored_limit_matches_tool(coarse_solution):
+    """tests/vectors/physical_limit.json (the N = 200 run the push criteria test uses) is
+    this tool's figure: the limit grows by ~0.3 % per refinement (docs/physical_limit.md),
+    so the N = 40 solve lies below it (measured 1.4 % +x, 2.9 % -x), by at most 5 %."""
+    _, res, _ = coarse_solution
+    ref = json.loads((Path(__file__).resolve().parents[1] / "vectors"
+                      / "physical_limit.json").read_text())
+    assert ref["N"] == 200 and ref["converged"]
+    stored = abs(ref["limit_pos_ns" if res.direction > 0 else "limit_neg_ns"])
+    assert res.impulse_ns <= stored * 1.001, (res.impulse_ns, stored)
+    assert res.impulse_ns >= stored * 0.95, (res.impulse_ns, stored)
 
 
 def test_coarse_trajectory_feasible(coarse_solution):
