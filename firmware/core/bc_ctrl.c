@@ -57,8 +57,8 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->rec_cp_hi = BC_R(0.09);
     c->rec_release_s = BC_R(0.5);
     c->rec_lc_max_fwd = BC_R(5.0);
-    c->rec_lc_max_back = BC_R(2.0);
-    c->rec_dh_back = BC_R(0.1);
+    c->rec_lc_max_back = BC_R(3.5);
+    c->rec_dh_back = BC_R(0.3);
     c->rec_dh_fwd = BC_R(0.16);
     c->rec_rise_v = BC_R(0.1);
 }

@@ -160,7 +160,7 @@ static void test_recovery_blend(void) {
 }
 
 /* Backward recovery (capture point behind the heel) lowers the height reference towards
- * h_ref - rec_dh_back; a forward one leaves it alone. */
+ * h_ref - rec_dh_back; a forward one leaves the filtered reference alone. */
 static void test_recovery_squat(void) {
     bc_input_t in;
     bc_output_t o;

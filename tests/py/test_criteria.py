@@ -9,10 +9,10 @@
 - Push: an impulse of 0.9 x the physical limit (tools/physical_limit.py at N = 200,
   stored in tests/vectors/physical_limit.json; test_physical_limit.py ties it to the tool)
   on the torso is recovered in each direction: the push-sweep goal without the bisection.
-- RIST: the spec asks 100 % of 200 seeds (`make campaign`: 186 of 200 at the time of
+- RIST: the spec asks 100 % of 200 seeds (`make campaign`: 189 of 200 at the time of
   writing). Some draws are outside the physical limit (tools/recoverability.py: no
   trajectory within every limit reaches the stance, docs/recoverability.md). Here: runs
-  0-19 all pass except those found unrecoverable, and seven starts whose capture point
+  0-19 all pass except those found unrecoverable, and ten starts whose capture point
   lies at or past the toe or heel (they fell before the recovery blend) all pass.
 """
 from __future__ import annotations
@@ -82,8 +82,9 @@ def test_edt_recovers(prec: str) -> None:
 # solve, so not a proof).
 UNRECOVERABLE = {15}
 # Capture point at or past the toe (0.09-0.12 m) or the heel (117: -0.10 m) at the start;
-# each fell before the recovery blend (hip strategy; squat backwards).
-HIP_STRATEGY = [3, 68, 87, 138, 162, 190, 117]
+# each fell before the recovery blend (hip strategy; squat backwards). 44, 83 and 134
+# (cp -0.105 to -0.109 m) fell until the deep squat (rec_dh_back 0.3 m).
+HIP_STRATEGY = [3, 68, 87, 138, 162, 190, 117, 44, 83, 134]
 
 
 PHYS_LIMIT = Path(__file__).resolve().parents[1] / "vectors" / "physical_limit.json"
