@@ -174,11 +174,11 @@ def test_lcm_realtime_faults_rist(tmp_path):
 
 def test_lcm_realtime_log_replay(tmp_path):
     """The same real-time run, logged with lcm-logger: replaying the log into the bench
-    gives the live run.npz exactly. Real-time logs can lack records (measured: 3-150 of
-    5000, in bursts of 3-20 consecutive ticks, also on an idle machine; where they are
-    lost between the bench's publish and lcm-logger's file is not known). A log with a gap
-    cannot replay exactly, so up to RT_ATTEMPTS runs, and a skip with the record counts if
-    no log is complete."""
+    gives the live run.npz exactly. Real-time logs can lack records: lcm-logger keeps
+    LCM's default of 30 queued messages per subscription and drops the rest silently
+    after a machine pause (docs/hil.md; measured 2 of 5 logs with 3-36 of 5000 lost, since
+    it runs above the bench's priority). A log with a gap cannot replay exactly, so up to
+    RT_ATTEMPTS runs, and a skip with the record counts if no log is complete."""
     gaps = []
     for attempt in range(RT_ATTEMPTS):
         out, log = tmp_path / f"rt{attempt}", tmp_path / f"rt{attempt}.lcmlog"
