@@ -80,6 +80,7 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
     c->th_ref = BC_PI_2;
     c->ref_init = 0;
     c->recover = BC_R(0.0);
+    c->band = BC_R(0.0);
     c->cp = BC_R(0.0);
     for (i = 0; i < 3; i++) { c->hf[i] = BC_R(0.0); c->tf[i] = BC_R(0.0); }
     c->s[0] = c->s[1] = BC_R(0.0);
@@ -196,8 +197,9 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
         real_t a = bc_clamp((bc_fabs(cp) - c->cfg->rec_cp_lo)
                             / (c->cfg->rec_cp_hi - c->cfg->rec_cp_lo), BC_R(0.0), BC_R(1.0));
         real_t fall = dt / c->cfg->rec_release_s;
-        c->recover = bc_isfinite(a) ? (a > c->recover - fall ? a : c->recover - fall)
-                                    : BC_R(0.0);
+        if (!bc_isfinite(a)) a = BC_R(0.0);
+        c->band = a;
+        c->recover = a > c->recover - fall ? a : c->recover - fall;
         c->cp = bc_isfinite(cp) ? cp : BC_R(0.0);
     }
     if (c->mode != BC_MODE_BALANCE || !c->ref_init) {
@@ -306,8 +308,7 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
          * the slowly released blend, so it cannot switch on when cp crosses zero). */
         real_t rise = cfg->rec_rise_v > BC_R(0.0)
             ? bc_clamp(c->kin.comd[0] / cfg->rec_rise_v, BC_R(0.0), BC_R(1.0)) : BC_R(1.0);
-        rise *= cfg->rec_dh_fwd * bc_clamp((c->cp - cfg->rec_cp_lo) / (cfg->rec_cp_hi - cfg->rec_cp_lo),
-                                           BC_R(0.0), BC_R(1.0));
+        rise = c->cp > BC_R(0.0) ? rise * c->band * cfg->rec_dh_fwd : BC_R(0.0);
         ref.h_ref = c->hf[0] + rise; ref.hd_ref = c->hf[1]; ref.hdd_ref = c->hf[2];
         ref.th_ref = c->tf[0]; ref.thd_ref = c->tf[1]; ref.thdd_ref = c->tf[2];
         ref.lc_ref = pl->v0[0];

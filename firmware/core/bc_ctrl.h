@@ -78,10 +78,11 @@ typedef struct {
      * range at the nominal stance; backward only 1.4 rad of hip extension is left. */
     real_t rec_lc_max_fwd, rec_lc_max_back;
     /* Forward recovery with the COM moving forward raises the ID-QP's height target by
-     * recover * rec_dh_fwd (m), unfiltered, scaled by the COM velocity up to rec_rise_v
-     * (m/s): a knee push whose extra f_z lets the toe take more torque (the CoP target
-     * is relative to f_z, bc_idqp_cfg_t.ua_fz_rec). It fades as the COM stops, so the
-     * knee is not left straight, which would block the bow. */
+     * band * rec_dh_fwd (m), unfiltered (band: where cp is in the recovery band now, not
+     * the slowly released blend), scaled by the COM velocity up to rec_rise_v (m/s): a
+     * knee push whose extra f_z lets the toe take more torque (the CoP target is
+     * relative to f_z, bc_idqp_cfg_t.ua_fz_rec). It fades as the COM stops, so the knee
+     * is not left straight, which would block the bow. */
     real_t rec_dh_fwd, rec_rise_v;
     real_t rec_dh_back;      /* backward recovery lowers the height reference this far (m) */
 } bc_ctrl_cfg_t;
@@ -139,6 +140,7 @@ typedef struct {
     real_t tf[3];                    /* torso angle: rad, rad/s, rad/s^2 */
     int ref_init;
     real_t recover;          /* recovery blend in [0, 1] */
+    real_t band;             /* where |cp| is in the recovery band now, [0, 1] */
     real_t cp;               /* capture point of the last sample (m) */
     real_t lc_nom;           /* the MPC's nominal L_c bound (kg m^2/s) */
     bc_kin_t kin;

@@ -56,6 +56,11 @@ void bc_idqp_solve(const bc_idqp_cfg_t *cfg, const bc_model_t *model, const bc_k
     out->flags = 0u;
     out->iters = 0;
 
+    /* Ground force f = m (Jc qdd + Jc_dot qd + g z) = fr qdd + f0. */
+    for (j = 0; j < BC_NQ; j++) { fxr[j] = mt * k->jc[0][j]; fzr[j] = mt * k->jc[1][j]; }
+    fx0 = mt * k->jcdqd[0];
+    fz0 = mt * (k->jcdqd[1] + model->g);
+
     qp->n = BC_NQ;
     for (i = 0; i < BC_NQ * BC_NQ; i++) qp->G[i] = BC_R(0.0);
     for (i = 0; i < BC_NQ; i++) qp->g[i] = BC_R(0.0);
@@ -68,16 +73,12 @@ void bc_idqp_solve(const bc_idqp_cfg_t *cfg, const bc_model_t *model, const bc_k
         /* In recovery the planned ankle torque (at f_z = m g) is a CoP: the target is
          * ua_ref f_z / (m g), f_z linear in qdd, so a push up buys toe/heel torque. */
         real_t s = a * cfg->ua_fz_rec * ref->ua_ref / (mt * model->g), row[BC_NQ];
-        for (j = 0; j < BC_NQ; j++) row[j] = k->d[0][j] + s * mt * k->jc[1][j];
-        add_task(qp, row, k->h[0] + ref->ua_ref * (BC_R(1.0) - a * cfg->ua_fz_rec)
-                 + s * mt * (k->jcdqd[1] + model->g), w_ua);
+        for (j = 0; j < BC_NQ; j++) row[j] = k->d[0][j] + s * fzr[j];
+        add_task(qp, row, k->h[0] + ref->ua_ref * (BC_R(1.0) - a * cfg->ua_fz_rec) + s * fz0,
+                 w_ua);
     }
     for (i = 0; i < BC_NQ; i++) add_task(qp, k->d[i], k->h[i] - ref->u_prev[i], cfg->w_du);
 
-    /* Ground force f = m (Jc qdd + Jc_dot qd + g z) = fr qdd + f0. */
-    for (j = 0; j < BC_NQ; j++) { fxr[j] = mt * k->jc[0][j]; fzr[j] = mt * k->jc[1][j]; }
-    fx0 = mt * k->jcdqd[0];
-    fz0 = mt * (k->jcdqd[1] + model->g);
 
     for (attempt = 0; attempt < 3; attempt++) {
         qp->m = 0;

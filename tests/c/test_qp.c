@@ -67,6 +67,18 @@ static void test_qp_infeasible(void) {
     BC_CHECK(bc_qp_solve(&qp, 10, BC_R(1e-6)) == BC_ERR_NOT_PD);
 }
 
+/* ID-QP references: height h (m), torso th (rad), planned ankle torque ua (N m), no L_c,
+ * rates or accelerations; the previous torques are the bias (gravity) torques. */
+static void idqp_ref(bc_idqp_ref_t *ref, const bc_kin_t *k, real_t h, real_t th, real_t ua,
+                     real_t recover) {
+    int i;
+    ref->h_ref = h; ref->th_ref = th; ref->lc_ref = BC_R(0.0);
+    ref->lc_rate = BC_R(0.0); ref->ua_ref = ua;
+    ref->hd_ref = ref->hdd_ref = ref->thd_ref = ref->thdd_ref = BC_R(0.0);
+    for (i = 0; i < 3; i++) ref->u_prev[i] = k->h[i];
+    ref->recover = recover;
+}
+
 /* The ID-QP at a perturbed stance: KKT, torque and foot constraints met. */
 static void test_idqp_kkt(void) {
     static bc_qp_t qp;
@@ -85,11 +97,8 @@ static void test_idqp_kkt(void) {
         BC_CHECK(bc_model_stance(&m, BC_R(0.9), q) == BC_OK);
         for (i = 0; i < 3; i++) { q[i] += (real_t)bc_test_uniform(&seed, -0.1, 0.1); qd[i] = (real_t)bc_test_uniform(&seed, -0.5, 0.5); }
         bc_model_eval(&m, q, qd, &k);
-        ref.h_ref = BC_R(0.9); ref.th_ref = BC_R(1.5707963); ref.lc_ref = BC_R(0.0);
-        ref.lc_rate = BC_R(0.0); ref.ua_ref = (real_t)bc_test_uniform(&seed, -30.0, 30.0);
-        ref.hd_ref = ref.hdd_ref = ref.thd_ref = ref.thdd_ref = BC_R(0.0);
-        for (i = 0; i < 3; i++) ref.u_prev[i] = k.h[i];
-        ref.recover = BC_R(0.0);
+        idqp_ref(&ref, &k, BC_R(0.9), BC_R(1.5707963),
+                 (real_t)bc_test_uniform(&seed, -30.0, 30.0), BC_R(0.0));
         bc_idqp_solve(&cfg, &m, &k, q, qd, &ref, &qp, &o);
         BC_CHECK(o.err == BC_OK);
         check_kkt(&qp);
@@ -114,7 +123,7 @@ static void test_idqp_cop_target(void) {
     bc_idqp_ref_t ref;
     bc_idqp_out_t o;
     real_t q[3], qd[3] = { BC_R(0.0), BC_R(0.0), BC_R(0.0) }, mg;
-    int i, on;
+    int on;
     bc_model_default(&m);
     mg = bc_model_total_mass(&m) * m.g;
     BC_CHECK(bc_model_stance(&m, BC_R(0.9), q) == BC_OK);
@@ -122,11 +131,7 @@ static void test_idqp_cop_target(void) {
     for (on = 0; on <= 1; on++) {
         bc_idqp_cfg_default(&cfg);
         cfg.ua_fz_rec = (real_t)on;
-        ref.h_ref = BC_R(0.93); ref.th_ref = k.th[2]; ref.lc_ref = BC_R(0.0);
-        ref.lc_rate = BC_R(0.0); ref.ua_ref = BC_R(-30.0);
-        ref.hd_ref = ref.hdd_ref = ref.thd_ref = ref.thdd_ref = BC_R(0.0);
-        for (i = 0; i < 3; i++) ref.u_prev[i] = k.h[i];
-        ref.recover = BC_R(1.0);
+        idqp_ref(&ref, &k, BC_R(0.93), k.th[2], BC_R(-30.0), BC_R(1.0));
         bc_idqp_solve(&cfg, &m, &k, q, qd, &ref, &qp, &o);
         BC_CHECK(o.err == BC_OK && o.flags == 0u);
         BC_CHECK(o.f[1] > BC_R(1.1) * mg);
