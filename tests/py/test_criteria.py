@@ -88,14 +88,14 @@ HIP_STRATEGY = [3, 68, 87, 138, 162, 190, 117, 44, 83, 134]
 
 
 PHYS_LIMIT = Path(__file__).resolve().parents[1] / "vectors" / "physical_limit.json"
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
 
 @pytest.mark.parametrize("direction", [1, -1], ids=["pos", "neg"])
 def test_push_at_090_of_physical_limit(direction: int) -> None:
     lim = json.loads(PHYS_LIMIT.read_text())
     limit = abs(lim["limit_pos_ns" if direction > 0 else "limit_neg_ns"])
-    scn = scenario.load(scenario.__file__.replace("sim_bridge/scenario.py",
-                                                  "tests/scenarios/push.toml"))
+    scn = scenario.load(SCENARIOS / "push.toml")
     r = probe_push(scn, 0.9 * limit, direction)
     assert r["recovered"], (f"{0.9 * limit:.2f} N s ({direction:+d}) = 0.9 x the physical "
                             f"limit {limit:.2f} N s not recovered: {r}")
@@ -103,8 +103,7 @@ def test_push_at_090_of_physical_limit(direction: int) -> None:
 
 
 def _rist_runs(indices: list[int]) -> list[dict]:
-    scn = scenario.load(scenario.__file__.replace("sim_bridge/scenario.py",
-                                                  "tests/scenarios/rist.toml"))
+    scn = scenario.load(SCENARIOS / "rist.toml")
     with cf.ProcessPoolExecutor(max_workers=2) as ex:
         results = list(ex.map(run_one, [scn] * len(indices), indices))
     # Successful runs meet every RIST bound after settling.
