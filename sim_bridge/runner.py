@@ -31,7 +31,7 @@ import numpy as np
 
 from . import metrics
 from .plant import Plant, PushSpec, Recorder
-from .scenario import Scenario, ScenarioError, parse
+from .scenario import Scenario, ScenarioError, parse, read_text
 from .transport import ControllerSettings, StepInput, Transport
 
 TRANSPORTS = ("inproc", "lcm", "can")
@@ -51,7 +51,7 @@ def load_scenario(path: str | Path, duration_s: float | None = None) -> Scenario
     it does not exist.
     """
     path = Path(path)
-    text = path.read_text()
+    text = read_text(path)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

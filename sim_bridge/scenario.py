@@ -374,6 +374,17 @@ def loads(text: str, source: str = "<string>") -> Scenario:
         raise ScenarioError(f"{source}: {e}") from None
 
 
+def read_text(path: str | Path) -> str:
+    """A scenario file's text. TOML is UTF-8: other bytes are a ScenarioError, like any
+    malformed file (FileNotFoundError when it does not exist)."""
+    path = Path(path)
+    try:
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{path.name}: not UTF-8 text (TOML is UTF-8): byte "
+                            f"0x{e.object[e.start]:02x} at offset {e.start}") from None
+
+
 def load(path: str | Path) -> Scenario:
     path = Path(path)
-    return loads(path.read_text(), source=path.name)
+    return loads(read_text(path), source=path.name)

@@ -98,6 +98,19 @@ def test_malformed_scenario_refused(tmp_path: Path, case: str, cmd: str) -> None
     assert p.stdout == ""
 
 
+@pytest.mark.parametrize("cmd", ["run", "campaign"])
+def test_non_utf8_scenario_refused(tmp_path: Path, cmd: str) -> None:
+    # Latin-1 bytes (0xE9) in a comment: TOML files are UTF-8.
+    f = tmp_path / "latin1.toml"
+    f.write_bytes(b'kind = "rist"\nduration_s = 2.0\n# caf\xe9\n')
+    out = tmp_path / "out"
+    p = sb(cmd, f, "--out", out)
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    assert "scenario refused" in p.stderr and "UTF-8" in p.stderr
+    assert "Traceback" not in p.stderr
+    assert not out.exists() and p.stdout == ""
+
+
 def test_duration_override_refused_by_name() -> None:
     p = sb("run", SCEN / "hvt.toml", "--duration", "3")
     assert p.returncode == 2 and "height" in p.stderr and "duration" in p.stderr
