@@ -46,6 +46,7 @@ def load(precision: str = "double") -> C.CDLL:
     lib.bc_shim_rejects.argtypes = [C.c_void_p, C.c_int]
     lib.bc_shim_rejects.restype = C.c_uint
     lib.bc_shim_reset.argtypes = [C.c_void_p]
+    lib.bc_shim_h_ref_limits.argtypes = [_D, _D]
     lib.bc_shim_model_eval.argtypes = [_D, _D, _D]
     lib.bc_shim_stance.argtypes = [C.c_double, _D]
     lib.bc_shim_mpc_setup.argtypes = [C.c_int, C.c_int, C.c_int, C.c_int, C.c_double]
@@ -85,6 +86,14 @@ def model_eval(q, qd, precision: str = "double") -> Kin:
     return Kin(o[0:2].copy(), o[2:4].copy(), o[4:10].reshape(2, 3).copy(), o[10:12].copy(),
                o[12:21].reshape(3, 3).copy(), o[21:24].copy(), float(o[24]), o[25:28].copy(),
                float(o[28]), float(o[29]), o[30:36].reshape(3, 2).copy(), o[36:39].copy())
+
+
+def h_ref_limits(precision: str = "double") -> tuple[float, float]:
+    """(h_ref_min, h_ref_max) in m: the COM-height references the core accepts (its
+    default configuration); a sample outside is rejected as out of range."""
+    lo, hi = C.c_double(), C.c_double()
+    load(precision).bc_shim_h_ref_limits(C.byref(lo), C.byref(hi))
+    return lo.value, hi.value
 
 
 def stance(h: float = 0.9, precision: str = "double") -> np.ndarray:

@@ -13,7 +13,8 @@ Top level
     qd_rad_s    scalar or 3-list, rad/s (default 0)
 [reference]
     height      list of [t_s, h_m]: piecewise constant from each t_s on; the first t_s is 0,
-                times strictly increasing, heights in [0.5, 1.05] m (default [[0, 0.9]])
+                times strictly increasing, heights in [0.5, 1.05] m and inside the
+                firmware's h_ref_min..h_ref_max (read from the core) (default [[0, 0.9]])
     torso_rad   torso elevation reference, rad, in (0, pi) (default pi/2)
 [[push]]        zero or more; required for kind "edt" and "push"
     t_s, force_n (magnitude >= 0), duration_s (> 0),
@@ -358,9 +359,24 @@ def parse(data: dict, source: str = "") -> Scenario:
         precision=_str(t.get("precision", dflt.precision), "controller", "precision",
                        ("float", "double")))
 
+    _check_firmware_heights(ref, ctrl.precision)
     return Scenario(kind=kind, duration_s=duration, seed=seed, runs=runs, name=name,
                     description=description, perturbation=pert, reference=ref,
                     pushes=tuple(pushes), plant=plant, controller=ctrl, source=source)
+
+
+def _check_firmware_heights(ref: Reference, precision: str) -> None:
+    """Refuse heights the firmware rejects: outside its h_ref_min..h_ref_max a sample is
+    invalid input and latches a fault. The limits are the core's own (through the
+    binding, so they cannot drift from bc_ctrl_cfg_default)."""
+    from sim_bridge.core import h_ref_limits
+    lo, hi = h_ref_limits(precision)
+    for i, (_, h) in enumerate(ref.height):
+        if h < lo or h > hi:
+            name, lim = ("h_ref_min", lo) if h < lo else ("h_ref_max", hi)
+            raise ScenarioError(f"'height[{i}] h_m' in [reference] = {h:g} is outside the "
+                                f"firmware's range: its {name} is {lim:.6g} m "
+                                f"(bc_ctrl_cfg_default, {precision} core)")
 
 
 def loads(text: str, source: str = "<string>") -> Scenario:

@@ -81,6 +81,8 @@ BAD = {
                              'height = [[0.0, 0.9], [2.0, 0.8], [1.0, 1.0]]\n', "height"),
     "out_of_range": ('kind = "rist"\nduration_s = 2.0\n[controller]\nhorizon = 99\n',
                           "horizon"),
+    "below_firmware_height": ('kind = "hvt"\nduration_s = 3.0\n[reference]\n'
+                              'height = [[0.0, 0.9], [1.0, 0.6]]\n', "h_ref_min"),
 }
 
 

@@ -126,3 +126,30 @@ def test_optional_forms() -> None:
     r = loads(BASE + "[plant]\nrandomize = true\nmass_scale = [[0.9, 1.1], [1, 1], [0.5, 2]]\n")
     assert r.plant.mass_scale == ((0.9, 1.1), (1.0, 1.0), (0.5, 2.0))
     assert r.draw(0).plant.mass_scale[1] == 1.0
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_height_outside_firmware_range_refused(precision: str) -> None:
+    # The core rejects a reference outside bc_ctrl_cfg_t's h_ref_min..h_ref_max as invalid
+    # input (a latched fault); the bench refuses such a scenario with the core's own
+    # limits, read through the binding.
+    from sim_bridge import core
+    lo, hi = core.h_ref_limits(precision)
+    assert 0.5 < lo < 0.9 < hi <= 1.05
+    c = core.Controller(precision=precision)
+    assert c.unpack(c.step(1, 1000, NOMINAL_Q, np.zeros(3), h_ref=lo))["reject"] == 0
+    c = core.Controller(precision=precision)
+    assert core.REJECTS[c.unpack(c.step(1, 1000, NOMINAL_Q, np.zeros(3),
+                                        h_ref=lo - 0.01))["reject"]] == "range"
+    ctl = f"[controller]\nprecision = '{precision}'\n"
+    for h, name in ((lo - 0.01, "h_ref_min"), (min(hi + 0.01, 1.05), "h_ref_max")):
+        if name == "h_ref_max" and hi >= 1.05:
+            continue            # nothing the scenario's own range lets through
+        with pytest.raises(ScenarioError) as e:
+            loads(BASE + f"[reference]\nheight = [[0.0, 0.9], [5.0, {h!r}]]\n" + ctl,
+                  source="low.toml")
+        msg = str(e.value)
+        assert name in msg and f"{lo if name == 'h_ref_min' else hi:.6g}" in msg, msg
+        assert "firmware" in msg and "height[1]" in msg, msg
+    s = loads(BASE + f"[reference]\nheight = [[0.0, 0.9], [5.0, {lo!r}]]\n" + ctl)
+    assert s.reference.height[1][1] == lo

@@ -10,6 +10,15 @@ int bc_shim_sizeof(void) { return (int)sizeof(bc_shim_t); }
 int bc_shim_real_is_float(void) { return BC_REAL_IS_FLOAT; }
 int bc_shim_p_max(void) { return BC_P_MAX; }
 
+/* The COM-height references the core accepts (m): bc_ctrl_cfg_default's range, outside
+ * which a sample is rejected as out of range. The bench validates scenarios with it. */
+void bc_shim_h_ref_limits(double *lo, double *hi) {
+    bc_ctrl_cfg_t c;
+    bc_ctrl_cfg_default(&c);
+    *lo = (double)c.h_ref_min;
+    *hi = (double)c.h_ref_max;
+}
+
 /* Settings: solver (0 newton, 1 ngd), horizon, mpc_period_ticks, mpc_iters_tick,
  * cp_form (0 dcm, 1 seed), disc (0 zoh, 1 euler). Returns a bc_err_t. */
 int bc_shim_init(void *mem, int solver, int horizon, int period, int iters, int cp_form,
