@@ -152,7 +152,7 @@ static void print_summary(const bc_fw_t *fw, int rc) {
            n->can_incomplete);
     printf("\"core_rejects\": {");
     for (i = 1; i < BC_REJ_N; i++)
-        printf("%s\"%d\": %u", i > 1 ? ", " : "", i, fw->ctrl.rejects[i]);
+        printf("%s\"%d\": %u", i > 1 ? ", " : "", i, fw->ctrl.isr.rejects[i]);
     printf("}, \"realtime\": {\"ticks\": %u, \"no_input\": %u, \"superseded\": %u, "
            "\"deadline_miss\": %u, \"rt_priority\": %d, \"rt_status\": %d, "
            "\"wake_late_us\": {\"p50\": %.0f, \"p99\": %.0f, \"p999\": %.0f, \"max\": %.0f}}, ",
@@ -164,7 +164,7 @@ static void print_summary(const bc_fw_t *fw, int rc) {
            fw->tick_us_max);
     printf("\"watchdog_us\": %u, ", fw->cfg.watchdog_us);
     printf("\"final_mode\": \"%s\", \"final_faults\": %u, \"uptime_s\": %.3f}\n",
-           bc_mode_str((int)fw->ctrl.mode), fw->ctrl.faults,
+           bc_mode_str((int)fw->ctrl.isr.mode), fw->ctrl.isr.faults,
            (double)(bc_hal_now_us() - fw->t_start_us) * 1e-6);
     fflush(stdout);
 }

@@ -63,6 +63,12 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->rec_rise_v = BC_R(0.1);
 }
 
+/* 1/(m z omega) of the problem (1/(kg m/s)): L / (m z omega) is the capture point's
+ * offset from the COM (m). */
+static real_t plan_cp_gain(const bc_mpc_prob_t *p) {
+    return BC_R(1.0) / (p->alip.m * p->alip.z * p->alip.omega);
+}
+
 int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
     int i, n;
     if (!c || !cfg) return BC_ERR_ARG;
@@ -70,59 +76,60 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
         || cfg->mpc.max_iter_cold < 1)
         return BC_ERR_CONFIG;
     c->cfg = cfg;
-    c->mode = BC_MODE_INIT;
-    c->faults = 0u;
-    for (i = 0; i < BC_REJ_N; i++) c->rejects[i] = 0u;
-    c->last_seq = 0u; c->last_t_us = 0u; c->last_new_t_us = 0u;
-    c->have_input = 0;
-    for (i = 0; i < BC_NQ; i++) { c->q[i] = BC_R(0.0); c->qd[i] = BC_R(0.0); c->tau[i] = BC_R(0.0); }
-    c->h_ref = BC_R(0.9);
-    c->th_ref = BC_PI_2;
-    c->ref_init = 0;
-    c->recover = BC_R(0.0);
-    c->band = BC_R(0.0);
-    c->cp = BC_R(0.0);
-    for (i = 0; i < 3; i++) { c->hf[i] = BC_R(0.0); c->tf[i] = BC_R(0.0); }
-    c->s[0] = c->s[1] = BC_R(0.0);
-    c->tick_count = 0u;
-    c->fail_streak = c->sat_streak = c->fall_streak = 0;
-    if (bc_mpc_setup(&cfg->mpc, bc_model_total_mass(&cfg->model), cfg->model.g, c->h_ref,
-                     &c->prob) != BC_OK)
+    c->isr.mode = BC_MODE_INIT;
+    c->isr.faults = 0u;
+    for (i = 0; i < BC_REJ_N; i++) c->isr.rejects[i] = 0u;
+    c->isr.last_seq = 0u; c->isr.last_t_us = 0u;
+    c->isr.have_input = 0;
+    for (i = 0; i < BC_NQ; i++) { c->isr.q[i] = BC_R(0.0); c->isr.qd[i] = BC_R(0.0); c->isr.tau[i] = BC_R(0.0); }
+    c->isr.h_ref = BC_R(0.9);
+    c->isr.th_ref = BC_PI_2;
+    c->isr.recover = BC_R(0.0);
+    c->isr.band = BC_R(0.0);
+    c->isr.cp = BC_R(0.0);
+    for (i = 0; i < 3; i++) { c->isr.hf[i] = BC_R(0.0); c->isr.tf[i] = BC_R(0.0); }
+    c->isr.s[0] = c->isr.s[1] = BC_R(0.0);
+    c->isr.tick_count = 0u;
+    c->isr.fail_streak = c->isr.sat_streak = c->isr.fall_streak = 0;
+    if (bc_mpc_setup(&cfg->mpc, bc_model_total_mass(&cfg->model), cfg->model.g, c->isr.h_ref,
+                     &c->task.prob) != BC_OK)
         return BC_ERR_CONFIG;
-    c->prob_h = c->h_ref;
-    c->lc_nom = c->prob.vmax[0];
-    c->ws.valid = 0;
+    c->task.prob_h = c->isr.h_ref;
+    c->task.lc_nom = c->task.prob.vmax[0];
+    c->task.ws.valid = 0;
     /* Applied-input ring: one MPC window of solves, for the Delta-v cost. */
     n = (int)((cfg->mpc.dt * BC_R(1e6)) / ((real_t)cfg->tick_us * (real_t)cfg->mpc_period_ticks)
               + BC_R(0.5));
     if (n < 1) n = 1;
     if (n > BC_VHIST_MAX) return BC_ERR_CONFIG;
-    c->vhist_len = n;
-    c->vhist_pos = 0;
-    for (i = 0; i < BC_VHIST_MAX; i++) c->vhist[i][0] = c->vhist[i][1] = BC_R(0.0);
-    c->snap_seq = 0u;
-    c->snap.valid = 0;
+    c->task.vhist_len = n;
+    c->task.vhist_pos = 0;
+    for (i = 0; i < BC_VHIST_MAX; i++) c->task.vhist[i][0] = c->task.vhist[i][1] = BC_R(0.0);
+    c->xfer.snap_seq = 0u;
+    c->xfer.snap.valid = 0;
     for (i = 0; i < 2; i++) {
-        c->plans[i].v0[0] = c->plans[i].v0[1] = c->plans[i].v1[0] = c->plans[i].v1[1] = BC_R(0.0);
-        c->plans[i].code = BC_MPC_ZERO_COST; c->plans[i].iters = 0; c->plans[i].flags = 0u;
-        c->plans[i].grad_norm = BC_R(0.0); c->plans[i].seq = 0u;
+        c->xfer.plans[i].v0[0] = c->xfer.plans[i].v0[1] = c->xfer.plans[i].v1[0] = c->xfer.plans[i].v1[1] = BC_R(0.0);
+        c->xfer.plans[i].code = BC_MPC_ZERO_COST; c->xfer.plans[i].iters = 0; c->xfer.plans[i].flags = 0u;
+        c->xfer.plans[i].grad_norm = BC_R(0.0); c->xfer.plans[i].seq = 0u;
+        c->xfer.plans[i].cp_gain = plan_cp_gain(&c->task.prob);
+        c->xfer.plans[i].lc_max = c->task.prob.vmax[0];
     }
-    c->plan_idx = 0;
-    c->id.flags = 0u; c->id.iters = 0;
-    c->mode = BC_MODE_STANDBY;
+    c->xfer.plan_idx = 0;
+    c->isr.id.flags = 0u; c->isr.id.iters = 0;
+    c->isr.mode = BC_MODE_STANDBY;
     return BC_OK;
 }
 
 void bc_ctrl_reset(bc_ctrl_t *c) {
-    c->faults = 0u;
-    c->fail_streak = c->sat_streak = c->fall_streak = 0;
-    c->ws.valid = 0;
-    if (c->mode == BC_MODE_FAULT) c->mode = BC_MODE_STANDBY;
+    c->isr.faults = 0u;
+    c->isr.fail_streak = c->isr.sat_streak = c->isr.fall_streak = 0;
+    c->task.ws.valid = 0;
+    if (c->isr.mode == BC_MODE_FAULT) c->isr.mode = BC_MODE_STANDBY;
 }
 
 static void latch(bc_ctrl_t *c, unsigned fault) {
-    c->faults |= fault;
-    c->mode = BC_MODE_FAULT;
+    c->isr.faults |= fault;
+    c->isr.mode = BC_MODE_FAULT;
 }
 
 static int check_input(const bc_ctrl_t *c, const bc_input_t *in) {
@@ -137,9 +144,9 @@ static int check_input(const bc_ctrl_t *c, const bc_input_t *in) {
     if (in->h_ref < cfg->h_ref_min || in->h_ref > cfg->h_ref_max
         || bc_fabs(in->th_ref - BC_PI_2) > cfg->th_ref_tol)
         return BC_REJ_RANGE;
-    if (c->have_input) {
+    if (c->isr.have_input) {
         /* Unsigned differences handle wrap-around; "ahead" means less than half range. */
-        uint32_t ds = in->seq - c->last_seq, dt = in->t_us - c->last_t_us;
+        uint32_t ds = in->seq - c->isr.last_seq, dt = in->t_us - c->isr.last_t_us;
         if (ds == 0u || ds > 0x7FFFFFFFu) return BC_REJ_SEQ;
         if (dt == 0u || dt > 0x7FFFFFFFu) return BC_REJ_STALE;
     }
@@ -157,7 +164,7 @@ static void ref_filter(real_t f[3], real_t r, real_t w, real_t amax, real_t dt) 
 
 static void damping(const bc_ctrl_t *c, real_t tau[BC_NQ]) {
     int i;
-    for (i = 0; i < BC_NQ; i++) tau[i] = -c->cfg->kd_damp * c->qd[i];
+    for (i = 0; i < BC_NQ; i++) tau[i] = -c->cfg->kd_damp * c->isr.qd[i];
 }
 
 /* Clamp to the limits and replace anything non-finite by zero: the output guarantee. */
@@ -175,63 +182,60 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
     const real_t dt = (real_t)c->cfg->tick_us * BC_R(1e-6);  /* tick (s) */
     out->reject = rej;
     if (rej != BC_REJ_NONE) {
-        c->rejects[rej]++;
+        c->isr.rejects[rej]++;
         latch(c, rej == BC_REJ_SEQ ? BC_FAULT_SEQ : rej == BC_REJ_STALE ? BC_FAULT_STALE
                                                                          : BC_FAULT_INPUT);
         return 0;
     }
     BC_MARK(est_begin);
-    c->have_input = 1;
-    c->last_seq = in->seq;
-    c->last_t_us = in->t_us;
-    c->last_new_t_us = in->t_us;
-    for (i = 0; i < BC_NQ; i++) { c->q[i] = in->q[i]; c->qd[i] = in->qd[i]; }
-    c->h_ref = in->h_ref;
-    c->th_ref = in->th_ref;
-    bc_model_eval(&c->cfg->model, c->q, c->qd, &c->kin);
-    bc_alip_from_kin(&c->kin, c->s);
+    c->isr.have_input = 1;
+    c->isr.last_seq = in->seq;
+    c->isr.last_t_us = in->t_us;
+    for (i = 0; i < BC_NQ; i++) { c->isr.q[i] = in->q[i]; c->isr.qd[i] = in->qd[i]; }
+    c->isr.h_ref = in->h_ref;
+    c->isr.th_ref = in->th_ref;
+    bc_model_eval(&c->cfg->model, c->isr.q, c->isr.qd, &c->isr.kin);
+    bc_alip_from_kin(&c->isr.kin, c->isr.s);
     {
         /* Capture point (m) against the recovery band; fast attack, slow release. */
-        const bc_alip_t *al = &c->prob.alip;
-        real_t cp = c->s[0] + c->s[1] / (al->m * al->z * al->omega);
+        /* The gain comes with the plan: the MPC task owns the problem it was built from. */
+        real_t cp = c->isr.s[0] + c->isr.s[1] * c->xfer.plans[c->xfer.plan_idx].cp_gain;
         real_t a = bc_clamp((bc_fabs(cp) - c->cfg->rec_cp_lo)
                             / (c->cfg->rec_cp_hi - c->cfg->rec_cp_lo), BC_R(0.0), BC_R(1.0));
         real_t fall = dt / c->cfg->rec_release_s;
         if (!bc_isfinite(a)) a = BC_R(0.0);
-        c->band = a;
-        c->recover = a > c->recover - fall ? a : c->recover - fall;
-        c->cp = bc_isfinite(cp) ? cp : BC_R(0.0);
+        c->isr.band = a;
+        c->isr.recover = a > c->isr.recover - fall ? a : c->isr.recover - fall;
+        c->isr.cp = bc_isfinite(cp) ? cp : BC_R(0.0);
     }
-    if (c->mode != BC_MODE_BALANCE || !c->ref_init) {
+    if (c->isr.mode != BC_MODE_BALANCE) {
         /* (Re)start the filtered references from the measured posture. */
-        c->hf[0] = c->kin.com[1]; c->hf[1] = c->kin.comd[1]; c->hf[2] = BC_R(0.0);
-        c->tf[0] = c->kin.th[2]; c->tf[1] = c->kin.thd[2]; c->tf[2] = BC_R(0.0);
-        c->ref_init = 1;
+        c->isr.hf[0] = c->isr.kin.com[1]; c->isr.hf[1] = c->isr.kin.comd[1]; c->isr.hf[2] = BC_R(0.0);
+        c->isr.tf[0] = c->isr.kin.th[2]; c->isr.tf[1] = c->isr.kin.thd[2]; c->isr.tf[2] = BC_R(0.0);
     } else {
-        ref_filter(c->hf, c->h_ref - (c->cp < BC_R(0.0) ? c->recover * c->cfg->rec_dh_back
+        ref_filter(c->isr.hf, c->isr.h_ref - (c->isr.cp < BC_R(0.0) ? c->isr.recover * c->cfg->rec_dh_back
                                                         : BC_R(0.0)),
                    c->cfg->ref_omega, c->cfg->ref_acc_max, dt);
-        ref_filter(c->tf, c->th_ref, c->cfg->ref_th_omega, c->cfg->ref_th_acc_max, dt);
+        ref_filter(c->isr.tf, c->isr.th_ref, c->cfg->ref_th_omega, c->cfg->ref_th_acc_max, dt);
         /* In recovery the torso yields: its reference is pulled to the measured one. */
-        c->tf[0] += c->recover * (c->kin.th[2] - c->tf[0]);
-        c->tf[1] += c->recover * (c->kin.thd[2] - c->tf[1]);
-        c->tf[2] -= c->recover * c->tf[2];
+        c->isr.tf[0] += c->isr.recover * (c->isr.kin.th[2] - c->isr.tf[0]);
+        c->isr.tf[1] += c->isr.recover * (c->isr.kin.thd[2] - c->isr.tf[1]);
+        c->isr.tf[2] -= c->isr.recover * c->isr.tf[2];
     }
     /* seqlock write: odd while the snapshot is inconsistent */
-    seq = c->snap_seq;
-    c->snap_seq = seq + 1u;
+    seq = c->xfer.snap_seq;
+    c->xfer.snap_seq = seq + 1u;
     BC_BARRIER();
-    c->snap.s[0] = c->s[0]; c->snap.s[1] = c->s[1];
-    c->snap.h_ref = c->hf[0];
-    c->snap.recover = c->recover;
-    c->snap.cp = c->cp;
-    c->snap.t_us = in->t_us;
-    c->snap.valid = 1;
+    c->xfer.snap.s[0] = c->isr.s[0]; c->xfer.snap.s[1] = c->isr.s[1];
+    c->xfer.snap.h_ref = c->isr.hf[0];
+    c->xfer.snap.recover = c->isr.recover;
+    c->xfer.snap.cp = c->isr.cp;
+    c->xfer.snap.valid = 1;
     BC_BARRIER();
-    c->snap_seq = seq + 2u;
+    c->xfer.snap_seq = seq + 2u;
     BC_MARK(est_end);
-    if (c->mode == BC_MODE_STANDBY && in->enable) c->mode = BC_MODE_BALANCE;
-    else if (c->mode == BC_MODE_BALANCE && !in->enable) c->mode = BC_MODE_STANDBY;
+    if (c->isr.mode == BC_MODE_STANDBY && in->enable) c->isr.mode = BC_MODE_BALANCE;
+    else if (c->isr.mode == BC_MODE_BALANCE && !in->enable) c->isr.mode = BC_MODE_STANDBY;
     return 1;
 }
 
@@ -241,57 +245,59 @@ void bc_ctrl_mpc_step(bc_ctrl_t *c) {
     bc_plan_t *pl;
     int tries, ok = 0, warm, next;
     for (tries = 0; tries < 4 && !ok; tries++) {
-        uint32_t s1 = c->snap_seq;
+        uint32_t s1 = c->xfer.snap_seq;
         BC_BARRIER();
-        snap = c->snap;
+        snap = c->xfer.snap;
         BC_BARRIER();
-        ok = (s1 & 1u) == 0u && s1 == c->snap_seq;
+        ok = (s1 & 1u) == 0u && s1 == c->xfer.snap_seq;
     }
     if (!ok || !snap.valid) return;
     BC_MARK(mpc_begin);
-    if (bc_fabs(snap.h_ref - c->prob_h) > cfg->mpc_z_tol) {
+    if (bc_fabs(snap.h_ref - c->task.prob_h) > cfg->mpc_z_tol) {
         /* The height moved: rebuild the prediction (cheap: closed form). */
         if (bc_mpc_setup(&cfg->mpc, bc_model_total_mass(&cfg->model), cfg->model.g, snap.h_ref,
-                         &c->prob) == BC_OK)
-            c->prob_h = snap.h_ref;
-        c->lc_nom = c->prob.vmax[0];
+                         &c->task.prob) == BC_OK)
+            c->task.prob_h = snap.h_ref;
+        c->task.lc_nom = c->task.prob.vmax[0];
     }
     /* Recovery widens the L_c bound (the ID-QP then realises L_c by the torso). A plan
      * outside the new bound makes the warm start infeasible: the solve starts cold. */
     {
         real_t wide = snap.cp > BC_R(0.0) ? cfg->rec_lc_max_fwd : cfg->rec_lc_max_back;
-        c->prob.vmax[0] = snap.recover > BC_R(0.5) && wide > c->lc_nom ? wide : c->lc_nom;
+        c->task.prob.vmax[0] = snap.recover > BC_R(0.5) && wide > c->task.lc_nom ? wide : c->task.lc_nom;
     }
-    warm = c->ws.valid;
+    warm = c->task.ws.valid;
     if (warm)
-        bc_mpc_shift(&c->prob, &c->ws, (real_t)cfg->mpc_period_ticks * (real_t)cfg->tick_us
+        bc_mpc_shift(&c->task.prob, &c->task.ws, (real_t)cfg->mpc_period_ticks * (real_t)cfg->tick_us
                                          / (cfg->mpc.dt * BC_R(1e6)));
     {
         /* v_prev: the input applied one window ago (oldest entry of the ring). */
-        const real_t *vp = c->vhist[c->vhist_pos];
-        bc_mpc_solve(&cfg->mpc, &c->prob, &c->ws, snap.s, vp, warm,
-                     cfg->mpc_iters_tick, &c->res);  /* real-time iteration: bounded every tick */
+        const real_t *vp = c->task.vhist[c->task.vhist_pos];
+        bc_mpc_solve(&cfg->mpc, &c->task.prob, &c->task.ws, snap.s, vp, warm,
+                     cfg->mpc_iters_tick, &c->task.res);  /* real-time iteration: bounded every tick */
     }
     /* Publish into the inactive buffer, then flip the index. */
-    next = 1 - c->plan_idx;
-    pl = &c->plans[next];
-    pl->v0[0] = c->res.v0[0]; pl->v0[1] = c->res.v0[1];
-    pl->v1[0] = c->res.v1[0]; pl->v1[1] = c->res.v1[1];
-    pl->code = c->res.code; pl->iters = c->res.iters; pl->flags = c->res.flags;
-    pl->grad_norm = c->res.grad_norm;
-    pl->seq = c->plans[c->plan_idx].seq + 1u;
+    next = 1 - c->xfer.plan_idx;
+    pl = &c->xfer.plans[next];
+    pl->v0[0] = c->task.res.v0[0]; pl->v0[1] = c->task.res.v0[1];
+    pl->v1[0] = c->task.res.v1[0]; pl->v1[1] = c->task.res.v1[1];
+    pl->code = c->task.res.code; pl->iters = c->task.res.iters; pl->flags = c->task.res.flags;
+    pl->grad_norm = c->task.res.grad_norm;
+    pl->cp_gain = plan_cp_gain(&c->task.prob);
+    pl->lc_max = c->task.prob.vmax[0];
+    pl->seq = c->xfer.plans[c->xfer.plan_idx].seq + 1u;
     BC_BARRIER();
-    c->plan_idx = next;
-    c->vhist[c->vhist_pos][0] = c->res.v0[0];
-    c->vhist[c->vhist_pos][1] = c->res.v0[1];
-    c->vhist_pos = (c->vhist_pos + 1) % c->vhist_len;
+    c->xfer.plan_idx = next;
+    c->task.vhist[c->task.vhist_pos][0] = c->task.res.v0[0];
+    c->task.vhist[c->task.vhist_pos][1] = c->task.res.v0[1];
+    c->task.vhist_pos = (c->task.vhist_pos + 1) % c->task.vhist_len;
     BC_MARK(mpc_end);
 }
 
 /* ID-QP with the published plan, safety checks, output. */
 static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output_t *out) {
     const bc_ctrl_cfg_t *cfg = c->cfg;
-    const bc_plan_t *pl = &c->plans[c->plan_idx];
+    const bc_plan_t *pl = &c->xfer.plans[c->xfer.plan_idx];
     real_t tau[BC_NQ];
     int i;
     out->mpc_solved = pl->seq != plan_seq_before;
@@ -301,62 +307,62 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
     out->mpc_grad_norm = pl->grad_norm;
     out->plan[0] = pl->v0[0];
     out->plan[1] = pl->v0[1];
-    if (c->mode == BC_MODE_BALANCE && fresh) {
+    if (c->isr.mode == BC_MODE_BALANCE && fresh) {
         bc_idqp_ref_t ref;
         /* Forward recovery: the knee push, continuous in the state: in proportion to the
          * forward COM speed (m/s) and to where the capture point is in the band now (not
          * the slowly released blend, so it cannot switch on when cp crosses zero). */
         real_t rise = cfg->rec_rise_v > BC_R(0.0)
-            ? bc_clamp(c->kin.comd[0] / cfg->rec_rise_v, BC_R(0.0), BC_R(1.0)) : BC_R(1.0);
-        rise = c->cp > BC_R(0.0) ? rise * c->band * cfg->rec_dh_fwd : BC_R(0.0);
-        ref.h_ref = c->hf[0] + rise; ref.hd_ref = c->hf[1]; ref.hdd_ref = c->hf[2];
-        ref.th_ref = c->tf[0]; ref.thd_ref = c->tf[1]; ref.thdd_ref = c->tf[2];
+            ? bc_clamp(c->isr.kin.comd[0] / cfg->rec_rise_v, BC_R(0.0), BC_R(1.0)) : BC_R(1.0);
+        rise = c->isr.cp > BC_R(0.0) ? rise * c->isr.band * cfg->rec_dh_fwd : BC_R(0.0);
+        ref.h_ref = c->isr.hf[0] + rise; ref.hd_ref = c->isr.hf[1]; ref.hdd_ref = c->isr.hf[2];
+        ref.th_ref = c->isr.tf[0]; ref.thd_ref = c->isr.tf[1]; ref.thdd_ref = c->isr.tf[2];
         ref.lc_ref = pl->v0[0];
         ref.lc_rate = (pl->v1[0] - pl->v0[0]) / cfg->mpc.dt;
         ref.ua_ref = pl->v0[1];
-        for (i = 0; i < BC_NQ; i++) ref.u_prev[i] = c->tau[i];
-        ref.recover = c->recover;
+        for (i = 0; i < BC_NQ; i++) ref.u_prev[i] = c->isr.tau[i];
+        ref.recover = c->isr.recover;
         BC_MARK(idqp_begin);
-        bc_idqp_solve(&cfg->idqp, &cfg->model, &c->kin, c->q, c->qd, &ref, &c->qp, &c->id);
+        bc_idqp_solve(&cfg->idqp, &cfg->model, &c->isr.kin, c->isr.q, c->isr.qd, &ref, &c->isr.qp, &c->isr.id);
         BC_MARK(idqp_end);
-        for (i = 0; i < BC_NQ; i++) tau[i] = c->id.tau[i];
+        for (i = 0; i < BC_NQ; i++) tau[i] = c->isr.id.tau[i];
         /* Safety: solver streaks, joint limits, saturation, falling. */
         if (out->mpc_solved) {
-            if (pl->code == BC_MPC_DIVERGED || (c->id.flags & BC_IDQP_F_FAILED)) c->fail_streak++;
-            else c->fail_streak = 0;
+            if (pl->code == BC_MPC_DIVERGED || (c->isr.id.flags & BC_IDQP_F_FAILED)) c->isr.fail_streak++;
+            else c->isr.fail_streak = 0;
         }
-        if (c->fail_streak >= cfg->solver_fail_max) latch(c, BC_FAULT_SOLVER);
+        if (c->isr.fail_streak >= cfg->solver_fail_max) latch(c, BC_FAULT_SOLVER);
         for (i = 0; i < BC_NQ; i++)
-            if (c->q[i] <= cfg->idqp.q_min[i] || c->q[i] >= cfg->idqp.q_max[i]) latch(c, BC_FAULT_JOINT);
+            if (c->isr.q[i] <= cfg->idqp.q_min[i] || c->isr.q[i] >= cfg->idqp.q_max[i]) latch(c, BC_FAULT_JOINT);
         {
             int sat = 0;
             for (i = 0; i < BC_NQ; i++) sat |= bc_fabs(tau[i]) >= BC_R(0.999) * cfg->idqp.tau_max;
-            c->sat_streak = sat ? c->sat_streak + 1 : 0;
-            if (c->sat_streak >= cfg->sat_ticks_max) latch(c, BC_FAULT_SATURATED);
+            c->isr.sat_streak = sat ? c->isr.sat_streak + 1 : 0;
+            if (c->isr.sat_streak >= cfg->sat_ticks_max) latch(c, BC_FAULT_SATURATED);
         }
-        c->fall_streak = bc_fabs(c->cp) > cfg->fall_cp_max ? c->fall_streak + 1 : 0;
-        if (c->fall_streak >= cfg->fall_ticks_max) latch(c, BC_FAULT_FALLING);
-        if (c->mode == BC_MODE_FAULT) damping(c, tau);
-    } else if (c->mode == BC_MODE_BALANCE) {
-        for (i = 0; i < BC_NQ; i++) tau[i] = c->tau[i];  /* hold until the watchdog */
+        c->isr.fall_streak = bc_fabs(c->isr.cp) > cfg->fall_cp_max ? c->isr.fall_streak + 1 : 0;
+        if (c->isr.fall_streak >= cfg->fall_ticks_max) latch(c, BC_FAULT_FALLING);
+        if (c->isr.mode == BC_MODE_FAULT) damping(c, tau);
+    } else if (c->isr.mode == BC_MODE_BALANCE) {
+        for (i = 0; i < BC_NQ; i++) tau[i] = c->isr.tau[i];  /* hold until the watchdog */
     } else {
         damping(c, tau);
     }
     sanitize(c, tau);
-    for (i = 0; i < BC_NQ; i++) { c->tau[i] = tau[i]; out->tau[i] = tau[i]; }
-    out->mode = (int)c->mode;
-    out->faults = c->faults;
-    out->idqp_flags = c->id.flags;
-    out->idqp_iters = c->id.iters;
-    out->alip[0] = c->s[0]; out->alip[1] = c->s[1];
-    out->com[0] = c->kin.com[0]; out->com[1] = c->kin.com[1];
-    out->lc = c->kin.lc;
-    out->grf[0] = c->id.f[0]; out->grf[1] = c->id.f[1];
-    c->tick_count++;
+    for (i = 0; i < BC_NQ; i++) { c->isr.tau[i] = tau[i]; out->tau[i] = tau[i]; }
+    out->mode = (int)c->isr.mode;
+    out->faults = c->isr.faults;
+    out->idqp_flags = c->isr.id.flags;
+    out->idqp_iters = c->isr.id.iters;
+    out->alip[0] = c->isr.s[0]; out->alip[1] = c->isr.s[1];
+    out->com[0] = c->isr.kin.com[0]; out->com[1] = c->isr.kin.com[1];
+    out->lc = c->isr.kin.lc;
+    out->grf[0] = c->isr.id.f[0]; out->grf[1] = c->isr.id.f[1];
+    c->isr.tick_count++;
 }
 
 void bc_ctrl_fast_step(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
-    uint32_t before = c->plans[c->plan_idx].seq;
+    uint32_t before = c->xfer.plans[c->xfer.plan_idx].seq;
     int fresh;
     BC_MARK(tick_begin);
     fresh = estimate(c, in, out);
@@ -365,22 +371,22 @@ void bc_ctrl_fast_step(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
 }
 
 void bc_ctrl_step(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
-    uint32_t before = c->plans[c->plan_idx].seq;
+    uint32_t before = c->xfer.plans[c->xfer.plan_idx].seq;
     int fresh;
     BC_MARK(tick_begin);
     fresh = estimate(c, in, out);
-    if (fresh && c->mode == BC_MODE_BALANCE
-        && (c->tick_count % (uint32_t)c->cfg->mpc_period_ticks == 0u || !c->ws.valid))
+    if (fresh && c->isr.mode == BC_MODE_BALANCE
+        && (c->isr.tick_count % (uint32_t)c->cfg->mpc_period_ticks == 0u || !c->task.ws.valid))
         bc_ctrl_mpc_step(c);
     control(c, fresh, before, out);
     BC_MARK(tick_end);
 }
 
 void bc_ctrl_no_input(bc_ctrl_t *c, uint32_t now_us, bc_output_t *out) {
-    uint32_t before = c->plans[c->plan_idx].seq;
+    uint32_t before = c->xfer.plans[c->xfer.plan_idx].seq;
     out->reject = BC_REJ_NONE;
-    if (c->have_input && now_us - c->last_new_t_us > c->cfg->watchdog_us
-        && c->mode == BC_MODE_BALANCE)
+    if (c->isr.have_input && now_us - c->isr.last_t_us > c->cfg->watchdog_us
+        && c->isr.mode == BC_MODE_BALANCE)
         latch(c, BC_FAULT_WATCHDOG);
     control(c, 0, before, out);
 }

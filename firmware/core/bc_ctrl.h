@@ -118,51 +118,67 @@ typedef struct {
     real_t grf[2];           /* ground force predicted by the ID-QP (N) */
 } bc_output_t;
 
-typedef struct { real_t s[BC_NS]; real_t h_ref; real_t recover; real_t cp; uint32_t t_us; int valid; } bc_snapshot_t;
+/* ISR -> MPC: the estimator's ALIP state and what the MPC task needs of this tick. */
+typedef struct { real_t s[BC_NS]; real_t h_ref; real_t recover; real_t cp; int valid; } bc_snapshot_t;
+/* MPC -> ISR: the plan, and the ALIP constants it was built with: cp_gain = 1/(m z omega)
+ * (1/(kg m/s)) turns L into a capture-point offset, lc_max is the L_c bound in force. */
 typedef struct { real_t v0[BC_NV]; real_t v1[BC_NV]; int code, iters; unsigned flags;
-                 real_t grad_norm; uint32_t seq; } bc_plan_t;
+                 real_t grad_norm; real_t cp_gain; real_t lc_max; uint32_t seq; } bc_plan_t;
 
 #define BC_VHIST_MAX 64      /* ring of applied inputs, one MPC window long */
 
+/* Written only by the 1 kHz interrupt (bc_ctrl_fast_step, bc_ctrl_no_input). */
 typedef struct {
-    const bc_ctrl_cfg_t *cfg;
     bc_mode_t mode;
     unsigned faults;
     uint32_t rejects[BC_REJ_N];      /* counts by reason */
-    uint32_t last_seq, last_t_us, last_new_t_us;
+    uint32_t last_seq, last_t_us;    /* of the last accepted sample */
     int have_input;
     real_t q[BC_NQ], qd[BC_NQ];      /* last valid sample */
     real_t h_ref, th_ref;            /* references as received */
-    /* Filtered references (2nd order, critically damped, acceleration-limited), started
-     * from the measured height and torso angle on entering BALANCE: a step in h_ref
-     * becomes a smooth move the foot can carry, instead of a z_dd demand beyond g. */
+    /* Filtered references (2nd order, critically damped, acceleration-limited), restarted
+     * from the measured height and torso angle every tick outside BALANCE: a step in
+     * h_ref becomes a smooth move the foot can carry, instead of a z_dd demand beyond g. */
     real_t hf[3];                    /* height: value (m), rate (m/s), accel (m/s^2) */
     real_t tf[3];                    /* torso angle: rad, rad/s, rad/s^2 */
-    int ref_init;
     real_t recover;          /* recovery blend in [0, 1] */
     real_t band;             /* where |cp| is in the recovery band now, [0, 1] */
     real_t cp;               /* capture point of the last sample (m) */
-    real_t lc_nom;           /* the MPC's nominal L_c bound (kg m^2/s) */
     bc_kin_t kin;
     real_t s[BC_NS];
     real_t tau[BC_NQ];               /* last output */
     uint32_t tick_count;              /* ticks since init, wraps (unsigned: defined) */
     int fail_streak, sat_streak, fall_streak;
-    /* MPC */
+    bc_qp_t qp;                      /* ID-QP workspace */
+    bc_idqp_out_t id;
+} bc_isr_state_t;
+
+/* Written only by the background MPC task (bc_ctrl_mpc_step). */
+typedef struct {
     bc_mpc_prob_t prob;
     real_t prob_h;                   /* height the problem was built for */
+    real_t lc_nom;                   /* the MPC's nominal L_c bound (kg m^2/s) */
     bc_mpc_ws_t ws;
     bc_mpc_result_t res;
     real_t vhist[BC_VHIST_MAX][BC_NV];
     int vhist_len, vhist_pos;
-    /* hand-off */
-    volatile uint32_t snap_seq;
-    bc_snapshot_t snap;
-    bc_plan_t plans[2];
-    volatile int plan_idx;
-    /* ID-QP */
-    bc_qp_t qp;
-    bc_idqp_out_t id;
+} bc_task_state_t;
+
+/* The hand-off: each field has one writer, named in the comment. */
+typedef struct {
+    volatile uint32_t snap_seq;      /* ISR: seqlock counter, odd while writing */
+    bc_snapshot_t snap;              /* ISR */
+    bc_plan_t plans[2];              /* MPC task: writes only plans[1 - plan_idx] */
+    volatile int plan_idx;           /* MPC task: publishes by storing the index */
+} bc_xfer_t;
+
+/* bc_ctrl_init and bc_ctrl_reset write all three parts: call them with the interrupt
+ * masked (or before it is enabled) and the MPC task not running. */
+typedef struct {
+    const bc_ctrl_cfg_t *cfg;
+    bc_isr_state_t isr;
+    bc_task_state_t task;
+    bc_xfer_t xfer;
 } bc_ctrl_t;
 
 /* cfg must outlive ctrl (it may live in flash). Returns BC_OK or BC_ERR_CONFIG. */

@@ -28,7 +28,7 @@ static void test_mode_machine(void) {
     bc_ctrl_cfg_default(&cfg);
     BC_CHECK(bc_model_stance(&cfg.model, BC_R(0.9), q) == BC_OK);
     BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
-    BC_CHECK(ctrl.mode == BC_MODE_STANDBY);
+    BC_CHECK(ctrl.isr.mode == BC_MODE_STANDBY);
     make_input(&in, s++, q); in.enable = 0;
     bc_ctrl_step(&ctrl, &in, &o);
     BC_CHECK(o.mode == BC_MODE_STANDBY);
@@ -47,12 +47,12 @@ static void test_mode_machine(void) {
     bc_ctrl_step(&ctrl, &in, &o);
     BC_CHECK(o.mode == BC_MODE_FAULT && (o.faults & BC_FAULT_INPUT) && o.reject == BC_REJ_NONFINITE);
     BC_CHECK(torques_ok(&o));
-    BC_CHECK(ctrl.rejects[BC_REJ_NONFINITE] == 1u);
+    BC_CHECK(ctrl.isr.rejects[BC_REJ_NONFINITE] == 1u);
     make_input(&in, s++, q);
     bc_ctrl_step(&ctrl, &in, &o);
     BC_CHECK(o.mode == BC_MODE_FAULT);   /* latched on good input */
     bc_ctrl_reset(&ctrl);
-    BC_CHECK(ctrl.mode == BC_MODE_STANDBY && ctrl.faults == 0u);
+    BC_CHECK(ctrl.isr.mode == BC_MODE_STANDBY && ctrl.isr.faults == 0u);
     make_input(&in, s++, q);
     bc_ctrl_step(&ctrl, &in, &o);
     BC_CHECK(o.mode == BC_MODE_BALANCE && o.faults == 0u);
@@ -62,7 +62,7 @@ static void test_mode_machine(void) {
     BC_CHECK(o.mode == BC_MODE_FAULT && (o.faults & BC_FAULT_SEQ) && o.reject == BC_REJ_SEQ);
     bc_ctrl_reset(&ctrl);
     /* stale time stamp: seq advances, time does not */
-    make_input(&in, s++, q); in.t_us = ctrl.last_t_us;
+    make_input(&in, s++, q); in.t_us = ctrl.isr.last_t_us;
     bc_ctrl_step(&ctrl, &in, &o);
     BC_CHECK((o.faults & BC_FAULT_STALE) && o.reject == BC_REJ_STALE);
     bc_ctrl_reset(&ctrl);
@@ -113,10 +113,10 @@ static void test_split_handoff(void) {
     make_input(&in, 1u, q);
     bc_ctrl_fast_step(&ctrl, &in, &o);
     BC_CHECK(!o.mpc_solved && o.plan[1] == BC_R(0.0));
-    seq0 = ctrl.plans[ctrl.plan_idx].seq;
-    BC_CHECK((ctrl.snap_seq & 1u) == 0u && ctrl.snap.valid);
+    seq0 = ctrl.xfer.plans[ctrl.xfer.plan_idx].seq;
+    BC_CHECK((ctrl.xfer.snap_seq & 1u) == 0u && ctrl.xfer.snap.valid);
     bc_ctrl_mpc_step(&ctrl);
-    BC_CHECK(ctrl.plans[ctrl.plan_idx].seq == seq0 + 1u);
+    BC_CHECK(ctrl.xfer.plans[ctrl.xfer.plan_idx].seq == seq0 + 1u);
     make_input(&in, 2u, q);
     bc_ctrl_fast_step(&ctrl, &in, &o);
     BC_CHECK(o.plan[1] != BC_R(0.0));   /* leaning forward: ankle torque planned */
@@ -138,24 +138,24 @@ static void test_recovery_blend(void) {
     for (k = 0; k < 3; k++) q[k] = qn[k];
     q[0] -= BC_R(0.13);   /* shank tilted forward: COM about 0.11 m ahead, at rest */
     BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
-    lc_nom = ctrl.prob.vmax[0];
+    lc_nom = ctrl.task.prob.vmax[0];
     BC_CHECK(lc_nom < cfg.rec_lc_max_fwd && lc_nom < cfg.rec_lc_max_back);
     make_input(&in, s++, qn);
     bc_ctrl_step(&ctrl, &in, &o);
-    BC_CHECK(o.mode == BC_MODE_BALANCE && ctrl.recover == BC_R(0.0));
-    BC_CHECK(ctrl.prob.vmax[0] == lc_nom);
+    BC_CHECK(o.mode == BC_MODE_BALANCE && ctrl.isr.recover == BC_R(0.0));
+    BC_CHECK(ctrl.task.prob.vmax[0] == lc_nom);
     make_input(&in, s++, q);
     bc_ctrl_step(&ctrl, &in, &o);
-    BC_CHECK(ctrl.kin.com[0] > cfg.rec_cp_hi && ctrl.recover == BC_R(1.0));
-    BC_CHECK(ctrl.prob.vmax[0] == cfg.rec_lc_max_fwd);   /* cp > 0: forward */
-    BC_CHECK(bc_fabs(ctrl.tf[0] - ctrl.kin.th[2]) < BC_R(1e-6) && ctrl.tf[2] == BC_R(0.0));
+    BC_CHECK(ctrl.isr.kin.com[0] > cfg.rec_cp_hi && ctrl.isr.recover == BC_R(1.0));
+    BC_CHECK(ctrl.task.prob.vmax[0] == cfg.rec_lc_max_fwd);   /* cp > 0: forward */
+    BC_CHECK(bc_fabs(ctrl.isr.tf[0] - ctrl.isr.kin.th[2]) < BC_R(1e-6) && ctrl.isr.tf[2] == BC_R(0.0));
     BC_CHECK(o.faults == 0u && torques_ok(&o));
     step = (real_t)cfg.tick_us * BC_R(1e-6) / cfg.rec_release_s;
     make_input(&in, s++, qn);
     bc_ctrl_step(&ctrl, &in, &o);
-    BC_CHECK(bc_fabs(ctrl.recover - (BC_R(1.0) - step)) < BC_R(1e-5));
+    BC_CHECK(bc_fabs(ctrl.isr.recover - (BC_R(1.0) - step)) < BC_R(1e-5));
     for (k = 0; k < 600; k++) { make_input(&in, s++, qn); bc_ctrl_step(&ctrl, &in, &o); }
-    BC_CHECK(ctrl.recover == BC_R(0.0) && ctrl.prob.vmax[0] == lc_nom);
+    BC_CHECK(ctrl.isr.recover == BC_R(0.0) && ctrl.task.prob.vmax[0] == lc_nom);
     BC_CHECK(o.mode == BC_MODE_BALANCE && o.faults == 0u && torques_ok(&o));
 }
 
@@ -176,11 +176,11 @@ static void test_recovery_squat(void) {
         BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
         make_input(&in, s++, qn);
         bc_ctrl_step(&ctrl, &in, &o);
-        BC_CHECK(bc_fabs(ctrl.hf[0] - BC_R(0.9)) < BC_R(1e-4));
+        BC_CHECK(bc_fabs(ctrl.isr.hf[0] - BC_R(0.9)) < BC_R(1e-4));
         for (k = 0; k < 100; k++) { make_input(&in, s++, q); bc_ctrl_step(&ctrl, &in, &o); }
-        BC_CHECK(ctrl.recover == BC_R(1.0) && (dir > 0 ? ctrl.cp < BC_R(0.0) : ctrl.cp > BC_R(0.0)));
-        if (dir > 0) BC_CHECK(ctrl.hf[0] < BC_R(0.9) - BC_R(0.005));
-        else BC_CHECK(bc_fabs(ctrl.hf[0] - BC_R(0.9)) < BC_R(1e-4));
+        BC_CHECK(ctrl.isr.recover == BC_R(1.0) && (dir > 0 ? ctrl.isr.cp < BC_R(0.0) : ctrl.isr.cp > BC_R(0.0)));
+        if (dir > 0) BC_CHECK(ctrl.isr.hf[0] < BC_R(0.9) - BC_R(0.005));
+        else BC_CHECK(bc_fabs(ctrl.isr.hf[0] - BC_R(0.9)) < BC_R(1e-4));
         BC_CHECK(torques_ok(&o));
         s = 1u;
     }
@@ -206,12 +206,12 @@ static void test_recovery_rise(void) {
             make_input(&in, 1u, q);
             if (moving) in.qd[0] = BC_R(-0.5);   /* shank tipping forward: COM about +0.45 m/s */
             bc_ctrl_step(&ctrl, &in, &o[rise]);
-            BC_CHECK(ctrl.recover == BC_R(1.0) && ctrl.cp > BC_R(0.0));
+            BC_CHECK(ctrl.isr.recover == BC_R(1.0) && ctrl.isr.cp > BC_R(0.0));
             BC_CHECK(o[rise].faults == 0u && torques_ok(&o[rise]));
         }
         mg = bc_model_total_mass(&cfg.model) * cfg.model.g;
         if (moving) {
-            BC_CHECK(ctrl.kin.comd[0] > cfg.rec_rise_v);
+            BC_CHECK(ctrl.isr.kin.comd[0] > cfg.rec_rise_v);
             BC_CHECK(o[1].grf[1] > o[0].grf[1] + BC_R(0.2) * mg);
             BC_CHECK(o[1].tau[0] > o[0].tau[0] + BC_R(1.0));   /* more toe torque (+2.7 N m) */
         } else {

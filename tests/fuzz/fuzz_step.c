@@ -58,7 +58,7 @@ static void check(const bc_ctrl_t *c, const bc_output_t *o) {
     if (o->reject < BC_REJ_NONE || o->reject >= BC_REJ_N) abort();
     if (o->reject != BC_REJ_NONE && o->mode != BC_MODE_FAULT) abort();
     if (o->mpc_code < BC_MPC_DIVERGED || o->mpc_code > BC_MPC_ZERO_CHANGE) abort();
-    if ((int)c->mode != o->mode) abort();
+    if ((int)c->isr.mode != o->mode) abort();
 }
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);

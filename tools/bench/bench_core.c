@@ -273,22 +273,22 @@ static void bench_replay(FILE *o, const tick_t *tk, int nt, int reps, qpd_t **qd
                     continue;
                 }
                 if (g_hit[R_MPC0] && g_hit[R_MPC1]) {
-                    int cold = (g_ctrl.res.flags & BC_MPC_F_COLD) != 0u;
+                    int cold = (g_ctrl.task.res.flags & BC_MPC_F_COLD) != 0u;
                     double dt = (double)(g_t[R_MPC1] - g_t[R_MPC0]);
                     bench_push(cold ? &mpc_cold : &mpc_warm, dt);
                     kind[k] = (signed char)(cold ? 2 : 1);
                     if (dt < m_mpc[k]) m_mpc[k] = dt;
                     if (rep == 0 && !cold) {
-                        it_hist[g_ctrl.res.iters < 31 ? g_ctrl.res.iters : 31]++;
-                        codes[g_ctrl.res.code + 2]++;
+                        it_hist[g_ctrl.task.res.iters < 31 ? g_ctrl.task.res.iters : 31]++;
+                        codes[g_ctrl.task.res.code + 2]++;
                     }
                 }
                 if (g_hit[R_ID0] && g_hit[R_ID1]) {
                     double dt = (double)(g_t[R_ID1] - g_t[R_ID0]);
                     bench_push(&idqp, dt);
                     if (dt < m_id[k]) m_id[k] = dt;
-                    if (rep == 0 && k % dump_every == 0 && g_ctrl.qp.m > 0)
-                        qp_store(&g_ctrl.qp, &(*qdump)[nd++]);
+                    if (rep == 0 && k % dump_every == 0 && g_ctrl.isr.qp.m > 0)
+                        qp_store(&g_ctrl.isr.qp, &(*qdump)[nd++]);
                 }
                 if (rep == 0) {
                     if (out.mode == BC_MODE_BALANCE) balance++;

@@ -115,7 +115,7 @@ void bc_shim_step(void *mem, int mode, unsigned seq, unsigned t_us, const double
 
 void bc_shim_reset(void *mem) { bc_ctrl_reset(&((bc_shim_t *)mem)->ctrl); }
 unsigned bc_shim_rejects(void *mem, int reason) {
-    return (reason >= 0 && reason < BC_REJ_N) ? ((bc_shim_t *)mem)->ctrl.rejects[reason] : 0u;
+    return (reason >= 0 && reason < BC_REJ_N) ? ((bc_shim_t *)mem)->ctrl.isr.rejects[reason] : 0u;
 }
 
 /* Kinematics: out = com2 comd2 jc6 jcdqd2 d9 h3 lc al3 aldqd l_ankle pc6 th3 (39). */
