@@ -12,7 +12,8 @@ controller and push columns are used when present) and returns a JSON-ready dict
     mpc{solves, break_codes{code: count}, iterations{mean, max}, solve_us{p50, p99, max}},
   and by kind:
     rist: checks{...}
-    hvt:  steps[{t_s, h_from_m, h_to_m, overshoot_m, overshoot_pct, settle_s, ok}]
+    hvt:  steps[{t_s, h_from_m, h_to_m, overshoot_m, overshoot_pct, settle_s, ok,
+           judged_with_next}]
     edt/push: recovered, recovery_time_s (after the end of the last push)
 
 Pass criteria (SPEC section 9; tolerances in `Criteria`):
@@ -23,6 +24,8 @@ Pass criteria (SPEC section 9; tolerances in `Criteria`):
     rist: clean and settle_time_s <= 3 s.
     hvt:  clean; in each constant-h_ref segment, from its start + 2 s (+ 3 s for the first,
           RIST-style segment) to its end, |h - h_ref| and the torso error stay in tolerance.
+          A first segment shorter than 3 s is judged with the next step's criteria
+          ("judged_with_next").
     edt, push: recovered = clean and settled no later than 3 s after the last push ends.
 """
 from __future__ import annotations
@@ -112,7 +115,13 @@ def hvt_steps(t: np.ndarray, h: np.ndarray, h_ref: np.ndarray, torso_err: np.nda
             ov = max(0.0, float(np.max(sgn * (h[s:e] - href))))
             entry["overshoot_m"] = ov
             entry["overshoot_pct"] = 100.0 * ov / abs(href - hfrom)
+        entry["judged_with_next"] = False
         out.append(entry)
+    # A first step at or before the start's window leaves the start segment no samples
+    # of its own: it is judged with the next step's criteria (its window after the step).
+    if len(out) > 1 and not np.any(t[:ends[0]] >= t[0] + c.rist_window_s - 1e-9):
+        out[0]["ok"] = out[1]["ok"]
+        out[0]["judged_with_next"] = True
     return out
 
 

@@ -333,6 +333,31 @@ def test_hvt_metrics() -> None:
     assert r["steps"][2]["ok"] is False and r["success"] is False
 
 
+@pytest.mark.parametrize("t_step", [1.0, 3.0])
+def test_hvt_first_step_before_rist_window(t_step) -> None:
+    # A first step at or before RIST's 3 s window leaves the start segment no samples of
+    # its own to judge: it is judged with the next step's criteria (settled within that
+    # step's 2 s window), not failed for having none.
+    def href(t):
+        return np.where(t < t_step, 0.9, np.where(t < 10.0, 0.8, 1.0))
+    run = synthetic(T=14.0, h_ref=href)
+    t = run["t"]
+    k = t >= t_step
+    run["com"][k, 1] = 0.8 + 0.1 * np.exp(-(t[k] - t_step) / 0.05)
+    k = t >= 10.0
+    run["com"][k, 1] = 1.0 - 0.2 * np.exp(-(t[k] - 10.0) / 0.05)
+    s = summarize(run, "hvt")
+    assert [x["ok"] for x in s["steps"]] == [True] * 3 and s["success"] is True
+    assert s["steps"][0]["judged_with_next"] is True
+    assert s["steps"][1]["judged_with_next"] is False
+    # still judged: a torso error that lasts past the next step's window fails it
+    late = synthetic(T=14.0, h_ref=href)
+    late["com"][:, 1] = run["com"][:, 1]
+    late["torso"][t < t_step + 2.5] += 0.05
+    r = summarize(late, "hvt")
+    assert r["steps"][0]["ok"] is False and r["success"] is False
+
+
 @pytest.mark.parametrize("kind", ["push", "edt"])
 def test_push_metrics(kind) -> None:
     run = synthetic(T=5.0)
