@@ -9,7 +9,7 @@
     demo [--out DIR]
         RIST, HVT, EDT with plots, videos and a markdown report; the folder is the last line
     hil ...
-        the HIL bench (sim_bridge.hil), when installed
+        the HIL bench (sim_bridge.hil.cli), when installed
 
 Every command takes --duration S to shorten the scenario for quick runs. A malformed
 scenario is refused before any simulation, with exit status 2.
@@ -159,7 +159,7 @@ def cmd_hil(argv: list[str]) -> int:
     if importlib.util.find_spec("sim_bridge.hil") is None:
         return _fail("the HIL bench (sim_bridge.hil) is not installed in this tree; "
                      "`python -m sim_bridge run --transport inproc` runs without it")
-    hil = importlib.import_module("sim_bridge.hil")
+    hil = importlib.import_module("sim_bridge.hil.cli")
     rc = hil.main(argv)
     return int(rc or 0)
 

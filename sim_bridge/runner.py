@@ -13,7 +13,8 @@ and sim_bridge.metrics turns the rows into the run JSON.
         tr.close()
 
 Transports are anything with the `sim_bridge.transport.Transport` interface; "inproc" is
-the C core through ctypes, "lcm" and "can" come from `sim_bridge.hil` (imported lazily).
+the C core through ctypes, "lcm" and "can" come from `sim_bridge.hil.transports`
+(imported lazily).
 """
 from __future__ import annotations
 
@@ -69,8 +70,8 @@ def load_scenario(path: str | Path, duration_s: float | None = None) -> Scenario
 def make_transport(name: str, settings: ControllerSettings | None = None) -> Transport:
     """A controller transport by name: "inproc" (C core, ctypes), "lcm" or "can" (HIL).
 
-    The HIL transports live in sim_bridge.hil, which must provide
-    `make_transport(name, settings) -> Transport`.
+    The HIL transports live in the sim_bridge.hil package (sim_bridge.hil.transports), which
+    never imports this module's callers' side back: runner -> hil.transports, one way.
     """
     settings = settings or ControllerSettings()
     if name == "inproc":
@@ -79,14 +80,10 @@ def make_transport(name: str, settings: ControllerSettings | None = None) -> Tra
     if name in HIL_TRANSPORTS:
         if importlib.util.find_spec("sim_bridge.hil") is None:
             raise TransportUnavailable(
-                f"transport {name!r} needs the HIL module sim_bridge.hil, which is not "
+                f"transport {name!r} needs the HIL package sim_bridge.hil, which is not "
                 f"installed in this tree; use --transport inproc")
-        hil = importlib.import_module("sim_bridge.hil")
-        factory = getattr(hil, "make_transport", None)
-        if factory is None:
-            raise TransportUnavailable(f"sim_bridge.hil has no make_transport(name, settings);"
-                                       f" cannot build the {name!r} transport")
-        return factory(name, settings)
+        from .hil.transports import make_transport as make_hil_transport
+        return make_hil_transport(name, settings)
     raise TransportUnavailable(f"unknown transport {name!r}; choose one of "
                                f"{', '.join(TRANSPORTS)}")
 

@@ -196,11 +196,11 @@ def test_push_sweep_smoke(tmp_path: Path) -> None:
 def test_hil_dispatch(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     import importlib.machinery
     import types
-    fake = types.ModuleType("sim_bridge.hil")
-    fake.__spec__ = importlib.machinery.ModuleSpec("sim_bridge.hil", None)
+    fake = types.ModuleType("sim_bridge.hil.cli")
+    fake.__spec__ = importlib.machinery.ModuleSpec("sim_bridge.hil.cli", None)
     seen = []
     fake.main = lambda argv: seen.append(argv) or 7
-    monkeypatch.setitem(sys.modules, "sim_bridge.hil", fake)
+    monkeypatch.setitem(sys.modules, "sim_bridge.hil.cli", fake)
     assert cli.main(["hil", "x.toml", "--transport", "lcm"]) == 7
     assert seen == [["x.toml", "--transport", "lcm"]]
     monkeypatch.setitem(sys.modules, "sim_bridge.hil", None)      # as if not installed

@@ -19,7 +19,7 @@ from hil_proc import last_json as _last_json
 from hil_proc import report as _report
 from hil_proc import run as _run
 
-from sim_bridge.hil_can import can_bus_load, can_frame_bits, read_candump_log
+from sim_bridge.hil.can_transport import can_bus_load, can_frame_bits, read_candump_log
 
 REPO = Path(__file__).resolve().parents[2]
 NETNS_RUN = REPO / "tools" / "netns_run.sh"

@@ -170,11 +170,11 @@ def test_hil_transport_comes_from_hil_module(monkeypatch: pytest.MonkeyPatch) ->
     import importlib.machinery
     import sys
     import types
-    fake = types.ModuleType("sim_bridge.hil")
-    fake.__spec__ = importlib.machinery.ModuleSpec("sim_bridge.hil", None)
+    fake = types.ModuleType("sim_bridge.hil.transports")
+    fake.__spec__ = importlib.machinery.ModuleSpec("sim_bridge.hil.transports", None)
     made = []
     fake.make_transport = lambda name, settings: made.append((name, settings)) or "T"
-    monkeypatch.setitem(sys.modules, "sim_bridge.hil", fake)
+    monkeypatch.setitem(sys.modules, "sim_bridge.hil.transports", fake)
     st = ControllerSettings(horizon=5)
     assert make_transport("can", st) == "T" and made == [("can", st)]
 

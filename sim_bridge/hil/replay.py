@@ -9,9 +9,9 @@ deterministic, so the plant columns (q, com, ground force, foot checks, ...) com
 the live run, and the recorded measurements check it ("replay" -> "max_abs_q_meas_diff",
 0 for the ideal encoder). Sources, best first:
 
-- <prefix>BENCH records (the bench writes them while logging, `BenchRecord` below): per
-  tick the measurement the bench was given, the torque it applied (after the motor-hold
-  rule) and the controller fields it recorded. Exact in lock-step and in real-time runs,
+- <prefix>BENCH records (the bench writes them while logging,
+  sim_bridge.hil.lcm_types.BenchRecord): per tick the measurement the bench was given, the
+  torque it applied (after the motor-hold rule) and the controller fields it recorded. Exact in lock-step and in real-time runs,
   with or without injected faults.
 - otherwise the standard channels, read as a lock-step run: the state with seq k, the
   command with seq k (a missing one: the last torque for 20 ticks, then zero, as the
@@ -28,7 +28,6 @@ the same seq, logger receive times).
 from __future__ import annotations
 
 import argparse
-import struct
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,73 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from .transport import StepOutput
-
-_MAGIC = b"TPB1"
-# magic, seq, t_s, q[3], qd[3], tau[3], h_ref, torso_ref, enable, fresh, mode, faults,
-# mpc_code, mpc_iters, mpc_grad_norm, mpc_solved, solve_us, alip[2], plan[2]
-_FMT = "<4sqd3d3d3dddBBiIiidBd2d2d"
-_SIZE = struct.calcsize(_FMT)
-
-
-@dataclass
-class BenchRecord:
-    """One bench tick as logged on <prefix>BENCH (little-endian struct, _FMT)."""
-    seq: int
-    t_s: float
-    q: np.ndarray            # (3,) rad, measurement given to the transport (before faults)
-    qd: np.ndarray           # (3,) rad/s
-    tau: np.ndarray          # (3,) N m, torque the motors applied (StepOutput.tau)
-    h_ref: float
-    torso_ref: float
-    enable: bool
-    fresh: bool              # a new command arrived for this tick (else held or zero)
-    mode: int
-    faults: int
-    mpc_code: int
-    mpc_iters: int
-    mpc_grad_norm: float
-    mpc_solved: bool
-    solve_us: float
-    alip: np.ndarray         # (2,)
-    plan: np.ndarray         # (2,)
-
-    @classmethod
-    def of(cls, inp: Any, out: StepOutput, fresh: bool) -> "BenchRecord":
-        return cls(seq=int(inp.seq), t_s=float(inp.t_s), q=np.asarray(inp.q, float),
-                   qd=np.asarray(inp.qd, float), tau=np.asarray(out.tau, float),
-                   h_ref=float(inp.h_ref), torso_ref=float(inp.torso_ref),
-                   enable=bool(inp.enable), fresh=bool(fresh), mode=int(out.mode),
-                   faults=int(out.faults), mpc_code=int(out.mpc_code),
-                   mpc_iters=int(out.mpc_iters), mpc_grad_norm=float(out.mpc_grad_norm),
-                   mpc_solved=bool(out.mpc_solved), solve_us=float(out.solve_us),
-                   alip=np.asarray(out.alip, float), plan=np.asarray(out.plan, float))
-
-    def encode(self) -> bytes:
-        return struct.pack(_FMT, _MAGIC, self.seq, self.t_s, *self.q, *self.qd, *self.tau,
-                           self.h_ref, self.torso_ref, self.enable, self.fresh, self.mode,
-                           self.faults & 0xFFFFFFFF, self.mpc_code, self.mpc_iters,
-                           self.mpc_grad_norm, self.mpc_solved, self.solve_us, *self.alip,
-                           *self.plan)
-
-    @classmethod
-    def decode(cls, data: bytes) -> "BenchRecord":
-        if len(data) != _SIZE or data[:4] != _MAGIC:
-            raise ValueError("not a bench record")
-        v = struct.unpack(_FMT, data)
-        return cls(seq=v[1], t_s=v[2], q=np.array(v[3:6]), qd=np.array(v[6:9]),
-                   tau=np.array(v[9:12]), h_ref=v[12], torso_ref=v[13], enable=bool(v[14]),
-                   fresh=bool(v[15]), mode=v[16], faults=v[17], mpc_code=v[18],
-                   mpc_iters=v[19], mpc_grad_norm=v[20], mpc_solved=bool(v[21]),
-                   solve_us=v[22], alip=np.array(v[23:25]), plan=np.array(v[25:27]))
-
-    def output(self) -> StepOutput:
-        return StepOutput(tau=self.tau.copy(), mode=self.mode, faults=self.faults,
-                          mpc_code=self.mpc_code, mpc_iters=self.mpc_iters,
-                          mpc_grad_norm=self.mpc_grad_norm, mpc_solved=self.mpc_solved,
-                          solve_us=self.solve_us, alip=self.alip.copy(),
-                          plan=self.plan.copy())
-
+from .clock import percentiles
+from .lcm_types import BenchRecord, import_tpm
 
 @dataclass
 class LogContents:
@@ -118,9 +52,7 @@ class LogContents:
 def read_log(path: Path, prefix: str = "TPM_") -> LogContents:
     """Every event of an LCM log (lcm-logger or the file:// provider), by channel."""
     import lcm
-
-    from .hil_lcm import _import_tpm
-    tpm = _import_tpm()
+    tpm = import_tpm()
     log = lcm.EventLog(str(path), "r")
     c = LogContents([], {}, {}, {}, {}, [], 0)
     ref = None
@@ -196,10 +128,9 @@ def replay(log_path: Path, scenario: Path | None = None, run_index: int = 0,
     """The run JSON of a logged run (see the module docstring); writes DIR/run.npz etc."""
     import dataclasses
 
-    from . import metrics
-    from .hil import percentiles
-    from .plant import Plant, PlantConfig, Recorder
-    from .runner import gravity_torque, json_dumps, load_scenario
+    from .. import metrics
+    from ..plant import Plant, PlantConfig, Recorder
+    from ..runner import gravity_torque, json_dumps, load_scenario
 
     c = read_log(Path(log_path), prefix)
     if not use_bench:
@@ -259,7 +190,7 @@ def replay(log_path: Path, scenario: Path | None = None, run_index: int = 0,
         np.savez_compressed(out_dir / "run.npz", **arrays)
         files: dict[str, Any] = {"npz": "run.npz", "json": "run.json"}
         if plots:
-            from .plots import plot_run
+            from ..plots import plot_run
             files["plots"] = [p.name for p in plot_run(out_dir / "run.npz", out_dir)]
         result["files"] = files
         (out_dir / "run.json").write_text(json_dumps(result, indent=2) + "\n")
@@ -279,8 +210,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--ignore-bench", action="store_true",
                     help="read only the standard channels (as a lock-step run)")
     a = ap.parse_args(argv)
-    from .runner import json_dumps
-    from .scenario import ScenarioError
+    from ..runner import json_dumps
+    from ..scenario import ScenarioError
     try:
         r = replay(a.log, a.scenario, a.run_index, a.seed, a.out, plots=not a.no_plots,
                    prefix=a.channel_prefix, use_bench=not a.ignore_bench)

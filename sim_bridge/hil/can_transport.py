@@ -31,9 +31,11 @@ from typing import Any
 
 import numpy as np
 
-from .hil import (REPO, FaultInjector, FirmwareHost, HilOptions, WallClock, percentiles,
-                  realtime_premise)
-from .transport import ControllerSettings, StepInput, StepOutput
+from ..transport import ControllerSettings, StepInput, StepOutput
+from .clock import WallClock, percentiles, realtime_premise
+from .faults import FaultInjector
+from .firmware import REPO, FirmwareHost
+from .options import HilOptions
 
 DBC = REPO / "can" / "tpm.dbc"
 SPECIAL = {0xFC: "enter", 0xFD: "exit", 0xFE: "zero"}
