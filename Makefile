@@ -66,7 +66,8 @@ test-core-objs: $(BUILD)/obj/float/.done $(BUILD)/obj/double/.done setup
 
 # Python suites run by test-py; the feature areas run their own suites from mk/*.mk.
 PY_TESTS := test_ci test_baselines test_plant test_scenario test_core_ref \
-            test_bad_input test_qemu_plugin test_physical_limit test_criteria test_packaging
+            test_bad_input test_qemu_plugin test_physical_limit test_criteria test_packaging \
+            test_binding
 test-py: setup core
 	$(PY) -m pytest -q $(addprefix tests/py/,$(addsuffix .py,$(PY_TESTS)))
 

@@ -41,7 +41,12 @@ def load(precision: str = "double") -> C.CDLL:
     lib.bc_shim_sizeof.restype = C.c_int
     lib.bc_shim_init.argtypes = [C.c_void_p] + [C.c_int] * 6
     lib.bc_shim_step.argtypes = [C.c_void_p, C.c_int, C.c_uint, C.c_uint, _D, _D, C.c_double,
-                                 C.c_double, C.c_int, _D]
+                                 C.c_double, C.c_int, C.c_void_p]
+    lib.bc_shim_real_is_float.restype = C.c_int
+    lib.bc_shim_output_size.restype = C.c_int
+    lib.bc_shim_output_nfields.restype = C.c_int
+    lib.bc_shim_output_field.argtypes = [C.c_int] + [C.POINTER(C.c_int)] * 3
+    lib.bc_shim_output_field.restype = C.c_char_p
     lib.bc_shim_set.argtypes = [C.c_void_p, C.c_char_p, C.c_double]
     lib.bc_shim_rejects.argtypes = [C.c_void_p, C.c_int]
     lib.bc_shim_rejects.restype = C.c_uint
@@ -59,6 +64,55 @@ def load(precision: str = "double") -> C.CDLL:
     lib.bc_shim_idqp.argtypes = [_D, _D, _D, _D, _D, _D, _D, C.POINTER(C.c_int), _D, _D,
                                  C.POINTER(C.c_int)]
     return lib
+
+
+class LayoutMismatch(RuntimeError):
+    """The library's bc_output_t table disagrees with the struct's real layout."""
+
+
+def c_output_fields(lib: C.CDLL) -> list[tuple[str, str, int, int]]:
+    """The library's table of bc_output_t (firmware/hal/host/bc_shim.c, from offsetof and
+    sizeof): (name, kind 'r' real_t / 'i' int / 'u' unsigned, offset, size) in bytes."""
+    out = []
+    for i in range(lib.bc_shim_output_nfields()):
+        kind, off, size = C.c_int(), C.c_int(), C.c_int()
+        name = lib.bc_shim_output_field(i, C.byref(kind), C.byref(off), C.byref(size))
+        out.append((name.decode(), chr(kind.value), off.value, size.value))
+    return out
+
+
+def output_struct(fields: list[tuple[str, str, int, int]], size: int, real: type,
+                  name: str = "bc_output_t") -> type:
+    """A ctypes.Structure from the table, checked against the C struct: sizeof equal and
+    every field at its C offset, else LayoutMismatch naming each difference (a field of
+    the struct missing from the table shifts the offsets or the size)."""
+    elem = {"r": real, "i": C.c_int, "u": C.c_uint}
+    cfields = []
+    for n, kind, _, sz in fields:
+        t = elem[kind]
+        count, rest = divmod(sz, C.sizeof(t))
+        if rest or count < 1:
+            raise LayoutMismatch(f"{name}.{n}: {sz} bytes is not a whole number of {t}")
+        cfields.append((n, t * count if count > 1 else t))
+    struct = type(name, (C.Structure,), {"_fields_": cfields})
+    bad = [f"{n}: offset {getattr(struct, n).offset} here, {off} in C"
+           for n, _, off, _ in fields if getattr(struct, n).offset != off]
+    if C.sizeof(struct) != size:
+        bad.append(f"sizeof {C.sizeof(struct)} from the table, {size} in C")
+    if bad:
+        raise LayoutMismatch(f"{name} of the binding differs from the library's: "
+                             + "; ".join(bad) + " (is every field of bc_ctrl.h's "
+                             "bc_output_t in bc_shim.c's g_out_fields?)")
+    return struct
+
+
+@lru_cache(maxsize=None)
+def output_type(precision: str = "double") -> type:
+    """bc_output_t of a build as a ctypes.Structure (checked: output_struct)."""
+    lib = load(precision)
+    real = C.c_float if lib.bc_shim_real_is_float() else C.c_double
+    return output_struct(c_output_fields(lib), lib.bc_shim_output_size(), real,
+                         f"bc_output_t_{precision}")
 
 
 @dataclass
@@ -181,25 +235,29 @@ class Controller:
                                     {"zoh": 0, "euler": 1}[disc])
         if err != 0:
             raise ValueError(f"controller init failed with error {err}")
-        self._out = np.zeros(self.lib.bc_shim_nout())
+        self._out = output_type(precision)()
         self._q = np.zeros(3)
         self._qd = np.zeros(3)
 
     def step(self, seq, t_us, q, qd, h_ref=0.9, th_ref=np.pi / 2, enable=True, mode=0):
+        """One tick; returns this controller's bc_output_t (a ctypes.Structure, rewritten
+        by the next step: `unpack` copies it)."""
         self._q[:] = q
         self._qd[:] = qd
         self.lib.bc_shim_step(self.mem, mode, seq & 0xFFFFFFFF, t_us & 0xFFFFFFFF,
                               _ptr(self._q), _ptr(self._qd), h_ref, th_ref, int(enable),
-                              _ptr(self._out))
+                              C.byref(self._out))
         return self._out
 
     @staticmethod
-    def unpack(o: np.ndarray) -> dict:
-        return dict(tau=o[0:3].copy(), mode=int(o[3]), faults=int(o[4]), reject=int(o[5]),
-                    mpc_solved=bool(o[6]), mpc_code=int(o[7]), mpc_iters=int(o[8]),
-                    mpc_flags=int(o[9]), mpc_grad_norm=float(o[10]), idqp_flags=int(o[11]),
-                    idqp_iters=int(o[12]), alip=o[13:15].copy(), plan=o[15:17].copy(),
-                    com=o[17:19].copy(), lc=float(o[19]), grf=o[20:22].copy())
+    def unpack(o: C.Structure) -> dict:
+        """A bc_output_t as a dict of its fields: arrays as numpy copies, mpc_solved bool."""
+        d = {}
+        for name, _ in o._fields_:
+            v = getattr(o, name)
+            d[name] = np.array(v[:], float) if isinstance(v, C.Array) else v
+        d["mpc_solved"] = bool(d["mpc_solved"])
+        return d
 
     def rejects(self) -> dict:
         return {name: int(self.lib.bc_shim_rejects(self.mem, i)) for i, name in REJECTS.items()

@@ -29,10 +29,11 @@ class InprocTransport:
         o = self.ctrl.step(inp.seq, int(round(inp.t_s * 1e6)), inp.q, inp.qd, inp.h_ref,
                            inp.torso_ref, inp.enable)
         dt_us = (time.perf_counter_ns() - t0) * 1e-3
-        return StepOutput(tau=o[0:3].copy(), mode=int(o[3]), faults=int(o[4]),
-                          mpc_code=int(o[7]), mpc_iters=int(o[8]), mpc_grad_norm=float(o[10]),
-                          mpc_solved=bool(o[6]), solve_us=dt_us, alip=o[13:15].copy(),
-                          plan=o[15:17].copy(), com=o[17:19].copy(), lc=float(o[19]))
+        return StepOutput(tau=np.array(o.tau[:]), mode=o.mode, faults=o.faults,
+                          mpc_code=o.mpc_code, mpc_iters=o.mpc_iters,
+                          mpc_grad_norm=float(o.mpc_grad_norm), mpc_solved=bool(o.mpc_solved),
+                          solve_us=dt_us, alip=np.array(o.alip[:]), plan=np.array(o.plan[:]),
+                          com=np.array(o.com[:]), lc=float(o.lc))
 
     def close(self) -> None:
         self.ctrl = None

@@ -242,8 +242,8 @@ LCM_MALFORMED = textwrap.dedent("""
     fw.terminate()
     out, _ = fw.communicate(timeout=10)
     ref = Controller()
-    t0 = ref.step(0, 0, q0, qd0)[:3].copy()
-    t1 = ref.step(1, 1000, q1, qd1)[:3].copy()
+    t0 = list(ref.step(0, 0, q0, qd0).tau)
+    t1 = list(ref.step(1, 1000, q1, qd1).tau)
     s = got["status"][-1]
     print("RESULT " + json.dumps({
         "n0": n0, "n_after_bad": n_after_bad, "n_end": len(got["cmd"]),
@@ -383,8 +383,8 @@ CAN_CHECKS = textwrap.dedent("""
                                "seq": 1}))
     ctl = Controller()
     a0, b0 = dq(q0, qd0); a1, b1 = dq(q1, qd1)
-    t0 = ctl.step(0, 0, a0, b0, h["h_ref"], h["torso_ref"])[:3].copy()
-    t1 = ctl.step(1, 1000, a1, b1, h["h_ref"], h["torso_ref"])[:3].copy()
+    t0 = list(ctl.step(0, 0, a0, b0, h["h_ref"], h["torso_ref"]).tau)
+    t1 = list(ctl.step(1, 1000, a1, b1, h["h_ref"], h["torso_ref"]).tau)
     def expect(tau):
         return {m: db.get_message_by_frame_id(m).encode(
             {"p_des": 0.0, "v_des": 0.0, "kp": 0.0, "kd": 0.0,

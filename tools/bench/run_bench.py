@@ -143,8 +143,8 @@ def record_runs(sizes: BenchSizes, path: Path) -> dict[str, object]:
                 t = k * 1e-3
                 h = s.reference.h_at(t)
                 o = ctrl.step(k + 1, k * 1000, meas.q, meas.qd, h, th, True)
-                tau = o[0:3].copy()
-                modes.append(int(o[3]))
+                tau = list(o.tau)
+                modes.append(o.mode)
                 f.write(f"{k + 1} {k * 1000} " + " ".join(f"{v:.17g}" for v in meas.q) + " "
                         + " ".join(f"{v:.17g}" for v in meas.qd) + f" {h:.17g} {th:.17g} 1 "
                         + " ".join(f"{v:.17g}" for v in tau) + "\n")

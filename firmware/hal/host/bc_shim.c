@@ -1,6 +1,7 @@
 /* Flat C entry points for the Python binding (sim_bridge/core.py, ctypes). Host only:
  * converts doubles to the build's real_t and back, so one binding serves both builds.
  * Memory for the controller comes from the caller (bc_shim_sizeof). */
+#include <stddef.h>
 #include <string.h>
 #include "bc_ctrl.h"
 
@@ -79,38 +80,48 @@ int bc_shim_set(void *mem, const char *name, double value) {
     return bc_ctrl_init(&s->ctrl, &s->cfg);
 }
 
-#define BC_SHIM_NOUT 24
-int bc_shim_nout(void) { return BC_SHIM_NOUT; }
+/* bc_output_t's layout, from which the binding builds its ctypes.Structure
+ * (sim_bridge/core.py output_type): name, kind ('r' real_t, 'i' int, 'u' unsigned), offset
+ * and size in bytes. The binding checks the result against sizeof and every offset and
+ * refuses to load on a mismatch, so a field added to bc_output_t must be listed here. */
+#define BC_SHIM_FIELD(f, kind) \
+    { #f, kind, (int)offsetof(bc_output_t, f), (int)sizeof(((bc_output_t *)0)->f) }
+static const struct { const char *name; int kind, offset, size; } g_out_fields[] = {
+    BC_SHIM_FIELD(tau, 'r'), BC_SHIM_FIELD(mode, 'i'), BC_SHIM_FIELD(faults, 'u'),
+    BC_SHIM_FIELD(reject, 'i'), BC_SHIM_FIELD(mpc_solved, 'i'), BC_SHIM_FIELD(mpc_code, 'i'),
+    BC_SHIM_FIELD(mpc_iters, 'i'), BC_SHIM_FIELD(mpc_flags, 'u'),
+    BC_SHIM_FIELD(mpc_grad_norm, 'r'), BC_SHIM_FIELD(idqp_flags, 'u'),
+    BC_SHIM_FIELD(idqp_iters, 'i'), BC_SHIM_FIELD(alip, 'r'), BC_SHIM_FIELD(plan, 'r'),
+    BC_SHIM_FIELD(com, 'r'), BC_SHIM_FIELD(lc, 'r'), BC_SHIM_FIELD(grf, 'r'),
+};
+#define BC_SHIM_NFIELDS ((int)(sizeof g_out_fields / sizeof g_out_fields[0]))
 
-static void pack_out(const bc_output_t *o, double *f) {
-    int i = 0;
-    f[i++] = (double)o->tau[0]; f[i++] = (double)o->tau[1]; f[i++] = (double)o->tau[2];
-    f[i++] = o->mode; f[i++] = o->faults; f[i++] = o->reject; f[i++] = o->mpc_solved;
-    f[i++] = o->mpc_code; f[i++] = o->mpc_iters; f[i++] = o->mpc_flags;
-    f[i++] = (double)o->mpc_grad_norm; f[i++] = o->idqp_flags; f[i++] = o->idqp_iters;
-    f[i++] = (double)o->alip[0]; f[i++] = (double)o->alip[1];
-    f[i++] = (double)o->plan[0]; f[i++] = (double)o->plan[1];
-    f[i++] = (double)o->com[0]; f[i++] = (double)o->com[1];
-    f[i++] = (double)o->lc; f[i++] = (double)o->grf[0]; f[i++] = (double)o->grf[1];
-    f[i++] = 0.0; f[i++] = 0.0;
+int bc_shim_output_size(void) { return (int)sizeof(bc_output_t); }
+int bc_shim_output_nfields(void) { return BC_SHIM_NFIELDS; }
+/* Field i: its name (NULL past the end), kind, offset and size. */
+const char *bc_shim_output_field(int i, int *kind, int *offset, int *size) {
+    if (i < 0 || i >= BC_SHIM_NFIELDS) return NULL;
+    *kind = g_out_fields[i].kind;
+    *offset = g_out_fields[i].offset;
+    *size = g_out_fields[i].size;
+    return g_out_fields[i].name;
 }
 
-/* mode: 0 whole step, 1 fast step only, 2 MPC step only, 3 no-input tick. */
+/* mode: 0 whole step, 1 fast step only, 2 MPC step only (out untouched), 3 no-input tick.
+ * out is the caller's bc_output_t (a ctypes.Structure of the same layout). */
 void bc_shim_step(void *mem, int mode, unsigned seq, unsigned t_us, const double *q,
-                  const double *qd, double h_ref, double th_ref, int enable, double *out) {
+                  const double *qd, double h_ref, double th_ref, int enable, bc_output_t *out) {
     bc_shim_t *s = (bc_shim_t *)mem;
     bc_input_t in;
-    bc_output_t o;
     int i;
-    memset(&o, 0, sizeof o);
     in.seq = seq; in.t_us = t_us;
     for (i = 0; i < BC_NQ; i++) { in.q[i] = (real_t)q[i]; in.qd[i] = (real_t)qd[i]; }
     in.h_ref = (real_t)h_ref; in.th_ref = (real_t)th_ref; in.enable = enable;
-    if (mode == 0) bc_ctrl_step(&s->ctrl, &in, &o);
-    else if (mode == 1) bc_ctrl_fast_step(&s->ctrl, &in, &o);
-    else if (mode == 2) { bc_ctrl_mpc_step(&s->ctrl); return; }
-    else bc_ctrl_no_input(&s->ctrl, t_us, &o);
-    pack_out(&o, out);
+    if (mode == 2) { bc_ctrl_mpc_step(&s->ctrl); return; }
+    memset(out, 0, sizeof *out);
+    if (mode == 0) bc_ctrl_step(&s->ctrl, &in, out);
+    else if (mode == 1) bc_ctrl_fast_step(&s->ctrl, &in, out);
+    else bc_ctrl_no_input(&s->ctrl, t_us, out);
 }
 
 void bc_shim_reset(void *mem) { bc_ctrl_reset(&((bc_shim_t *)mem)->ctrl); }
