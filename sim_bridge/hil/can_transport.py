@@ -17,14 +17,13 @@ not on the CAN bus (zeros in run.npz).
 
 Frame log (--can-log FILE, default DIR/candump.log): every frame on the bus as the bench
 sees it (its own at send time, the firmware's with the kernel's receive time stamp), one
-`(seconds) vcan0 IDX#DATA` line each: candump -l format, read by canplayer, log2asc and
-`cantools decode can/tpm.dbc`. The JSON's "can_bus_load" comes from that file
+`(seconds) vcan0 IDX#DATA T|R` line each (python-can's CanutilsLogWriter: candump -l
+format with the direction), read by canplayer, log2asc and `cantools decode can/tpm.dbc`. The JSON's "can_bus_load" comes from that file
 (`can_bus_load`): bits per control tick at 1 kHz over 1 Mbit/s, for classic base frames
 with and without worst-case bit stuffing.
 """
 from __future__ import annotations
 
-import re
 import time
 from pathlib import Path
 from typing import Any
@@ -43,10 +42,6 @@ ID_REF, ID_STATUS = 0x020, 0x021
 
 
 CAN_BITRATE = 1_000_000
-_LOG_LINE = re.compile(r"^\((\d+(?:\.\d+)?)\)\s+(\S+)\s+([0-9A-Fa-f]{3}|[0-9A-Fa-f]{8})#"
-                       r"([0-9A-Fa-f]*)\s*$")
-
-
 def can_frame_bits(dlc: int) -> tuple[int, int]:
     """Bits on the wire of a classic base-format (11-bit ID) data frame with `dlc` bytes,
     including the 3-bit interframe space: (no stuff bits, worst-case stuff bits).
@@ -57,16 +52,6 @@ def can_frame_bits(dlc: int) -> tuple[int, int]:
     return base, base + (34 + 8 * dlc - 1) // 4
 
 
-def read_candump_log(path: str | Path) -> list[tuple[float, str, int, bytes]]:
-    """(time s, interface, ID, data) per frame of a candump -l log."""
-    out = []
-    for line in Path(path).read_text().splitlines():
-        m = _LOG_LINE.match(line.strip())
-        if m:
-            out.append((float(m[1]), m[2], int(m[3], 16), bytes.fromhex(m[4])))
-    return out
-
-
 def can_bus_load(path: str | Path, ticks: int, tick_s: float = 1e-3,
                  bitrate: float = CAN_BITRATE) -> dict[str, Any]:
     """Bus load from a candump log of a run of `ticks` control ticks (see can_frame_bits).
@@ -75,16 +60,18 @@ def can_bus_load(path: str | Path, ticks: int, tick_s: float = 1e-3,
     tick_s / bitrate): meaningful in lock-step too, where the wall clock is slower.
     "wall_clock": bits over the log's time span / bitrate (real-time runs only: lock-step
     and a TCG VM stretch time)."""
-    frames = read_candump_log(path)
+    import can
+    with can.CanutilsLogReader(path) as reader:
+        frames = list(reader)
     by_id: dict[str, int] = {}
     nom = worst = 0
-    for _, _, fid, data in frames:
-        b, w = can_frame_bits(len(data))
+    for f in frames:
+        b, w = can_frame_bits(f.dlc)
         nom += b
         worst += w
-        by_id[f"0x{fid:03X}"] = by_id.get(f"0x{fid:03X}", 0) + 1
+        by_id[f"0x{f.arbitration_id:03X}"] = by_id.get(f"0x{f.arbitration_id:03X}", 0) + 1
     n = max(int(ticks), 1)
-    span = frames[-1][0] - frames[0][0] if len(frames) > 1 else 0.0
+    span = frames[-1].timestamp - frames[0].timestamp if len(frames) > 1 else 0.0
     return {
         "log": str(path), "frames": len(frames), "frames_by_id": dict(sorted(by_id.items())),
         "bitrate": bitrate, "ticks": int(ticks),
@@ -96,23 +83,6 @@ def can_bus_load(path: str | Path, ticks: int, tick_s: float = 1e-3,
                        "load": nom / span / bitrate if span > 0 else None,
                        "load_worst_stuffing": worst / span / bitrate if span > 0 else None},
     }
-
-
-class CandumpWriter:
-    """candump -l lines: `(1700000000.123456) vcan0 011#0123456789ABCDEF`."""
-
-    def __init__(self, path: str | Path, ifname: str):
-        self.f = open(path, "w")
-        self.ifname = ifname
-        self.n = 0
-
-    def write(self, t: float, fid: int, data: bytes) -> None:
-        self.f.write(f"({t:.6f}) {self.ifname} {fid:03X}#{bytes(data).hex().upper()}\n")
-        self.n += 1
-
-    def close(self) -> None:
-        if not self.f.closed:
-            self.f.close()
 
 
 def special_kind(data: bytes) -> str | None:
@@ -135,8 +105,10 @@ class CanTransport(FirmwareHost):
         self.m_status = self.db.get_message_by_frame_id(ID_STATUS)
         self._host_init(settings, opts)
         self.bus = can.Bus(interface="socketcan", channel=opts.can_if)
-        self.log = (CandumpWriter(opts.can_log, opts.can_if) if opts.can_log is not None
-                    else None)
+        # candump -l format through python-can (its " R"/" T" direction suffix is read by
+        # canplayer, log2asc and cantools)
+        self.log = (can.CanutilsLogWriter(opts.can_log, channel=opts.can_if)
+                    if opts.can_log is not None else None)
         self._init_run()
 
     # ------------------------------------------------------------ lifecycle
@@ -194,7 +166,7 @@ class CanTransport(FirmwareHost):
     def close(self) -> None:
         self._stop_fw()
         if self.log is not None:
-            self.log.close()
+            self.log.stop()
         try:
             self.bus.shutdown()
         except Exception:  # noqa: BLE001
@@ -210,7 +182,7 @@ class CanTransport(FirmwareHost):
     def _on_frame(self, f: Any, now_ms: float) -> None:
         fid, data = f.arbitration_id, bytes(f.data)
         if self.log is not None:
-            self.log.write(f.timestamp or time.time(), fid, data)
+            self.log.on_message_received(f)           # kernel receive time, " R"
         if fid == ID_STATUS:
             if len(data) != 8:
                 self.rx["bad_dlc"] += 1
@@ -259,8 +231,13 @@ class CanTransport(FirmwareHost):
         for d in self.inj.process(data, now_s, flip=self.inj.flip):
             fr = self.can.Message(arbitration_id=fid, data=d, is_extended_id=False)
             self.bus.send(fr)
-            if self.log is not None:
-                self.log.write(time.time(), fid, d)
+            self._log_sent(fr)
+
+    def _log_sent(self, fr: Any) -> None:
+        """A frame the bench sent, at send time (" T")."""
+        if self.log is not None:
+            fr.timestamp, fr.is_rx, fr.channel = time.time(), False, self.opts.can_if
+            self.log.on_message_received(fr)
 
     def _send_ref(self, inp: StepInput) -> None:
         ref = (inp.h_ref, inp.torso_ref, bool(inp.enable))
@@ -269,9 +246,9 @@ class CanTransport(FirmwareHost):
         self.ref_seq = (self.ref_seq + 1) & 0xFFFF
         data = self.m_ref.encode({"h_ref": float(inp.h_ref), "torso_ref": float(inp.torso_ref),
                                   "mode_request": 1 if inp.enable else 0, "seq": self.ref_seq})
-        self.bus.send(self.can.Message(arbitration_id=ID_REF, data=data, is_extended_id=False))
-        if self.log is not None:
-            self.log.write(time.time(), ID_REF, data)
+        fr = self.can.Message(arbitration_id=ID_REF, data=data, is_extended_id=False)
+        self.bus.send(fr)
+        self._log_sent(fr)
         self.last_ref = ref
 
     def _reply(self, m: int) -> None:
@@ -378,6 +355,6 @@ class CanTransport(FirmwareHost):
             rep["bench_jitter_us_std"] = float(jitter.std()) if jitter.size else None
             rep["realtime_premise"] = realtime_premise(jitter, self.fw_summary)
         if self.log is not None:
-            self.log.close()
-            rep["can_bus_load"] = can_bus_load(self.log.f.name, self.steps)
+            self.log.stop()
+            rep["can_bus_load"] = can_bus_load(self.opts.can_log, self.steps)
         return rep

@@ -13,13 +13,14 @@ import sys
 import textwrap
 from pathlib import Path
 
+import can
 import numpy as np
 import pytest
 from hil_proc import last_json as _last_json
 from hil_proc import report as _report
 from hil_proc import run as _run
 
-from sim_bridge.hil.can_transport import can_bus_load, can_frame_bits, read_candump_log
+from sim_bridge.hil.can_transport import can_bus_load, can_frame_bits
 
 REPO = Path(__file__).resolve().parents[2]
 NETNS_RUN = REPO / "tools" / "netns_run.sh"
@@ -107,15 +108,22 @@ def test_can_frame_bits_and_bus_load(tmp_path):
     frames (3 commands, 3 replies, 1 status) per millisecond."""
     assert can_frame_bits(8) == (111, 135) and can_frame_bits(6) == (95, 115)
     assert can_frame_bits(0) == (47, 55)
-    lines = []
-    for k in range(100):
-        t = 1700000000.0 + k * 1e-3
-        lines += [f"({t + 1e-5 * m:.6f}) vcan0 00{m}#7FFF7FF000000800" for m in (1, 2, 3)]
-        lines += [f"({t + 5e-4 + 1e-5 * m:.6f}) vcan0 01{m}#017FFF7FF800" for m in (1, 2, 3)]
-        lines.append(f"({t + 6e-4:.6f}) vcan0 021#0200000000000000")
+    # written as the CAN transport writes its log: python-can's CanutilsLogWriter, with the
+    # direction (T: the bench's replies, R: the firmware's frames)
     log = tmp_path / "candump.log"
-    log.write_text("\n".join(lines) + "\n")
-    frames = read_candump_log(log)
+    with can.CanutilsLogWriter(log, channel="vcan0") as w:
+        for k in range(100):
+            t = 1700000000.0 + k * 1e-3
+            frames = ([(t + 1e-5 * m, m, "7FFF7FF000000800", True) for m in (1, 2, 3)]
+                      + [(t + 5e-4 + 1e-5 * m, 0x10 + m, "017FFF7FF800", False)
+                         for m in (1, 2, 3)] + [(t + 6e-4, 0x21, "0200000000000000", True)])
+            for ts, fid, data, rx in frames:
+                w.on_message_received(can.Message(timestamp=ts, arbitration_id=fid,
+                                                  data=bytes.fromhex(data), is_rx=rx,
+                                                  is_extended_id=False))
+    assert log.read_text().splitlines()[3] == "(1700000000.000510) vcan0 011#017FFF7FF800 T"
+    with can.CanutilsLogReader(log) as reader:
+        frames = [(f.timestamp, f.channel, f.arbitration_id, bytes(f.data)) for f in reader]
     assert frames[3][1:] == ("vcan0", 0x011, bytes.fromhex("017FFF7FF800"))
     assert frames[3][0] == pytest.approx(1700000000.00051, abs=1e-6)
     b = can_bus_load(log, ticks=100)
