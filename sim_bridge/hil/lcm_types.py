@@ -24,16 +24,10 @@ def import_tpm():
     return tpm
 
 
-_MAGIC = b"TPB1"
-# magic, seq, t_s, q[3], qd[3], tau[3], h_ref, torso_ref, enable, fresh, mode, faults,
-# mpc_code, mpc_iters, mpc_grad_norm, mpc_solved, solve_us, alip[2], plan[2]
-_FMT = "<4sqd3d3d3dddBBiIiidBd2d2d"
-_SIZE = struct.calcsize(_FMT)
-
-
 @dataclass
 class BenchRecord:
-    """One bench tick as logged on <prefix>BENCH (little-endian struct, _FMT)."""
+    """One bench tick as logged on <prefix>BENCH: lcm/tpm/bench_record_t.lcm (same field
+    names), in memory with numpy arrays."""
     seq: int
     t_s: float
     q: np.ndarray            # (3,) rad, measurement given to the transport (before faults)
@@ -65,22 +59,24 @@ class BenchRecord:
                    alip=np.asarray(out.alip, float), plan=np.asarray(out.plan, float))
 
     def encode(self) -> bytes:
-        return struct.pack(_FMT, _MAGIC, self.seq, self.t_s, *self.q, *self.qd, *self.tau,
-                           self.h_ref, self.torso_ref, self.enable, self.fresh, self.mode,
-                           self.faults & 0xFFFFFFFF, self.mpc_code, self.mpc_iters,
-                           self.mpc_grad_norm, self.mpc_solved, self.solve_us, *self.alip,
-                           *self.plan)
+        m = import_tpm().bench_record_t()
+        for name in m.__slots__:
+            v = getattr(self, name)
+            setattr(m, name, [float(x) for x in v] if isinstance(v, np.ndarray) else v)
+        m.faults = (self.faults & 0xFFFFFFFF) - ((self.faults & 0x80000000) << 1)  # int32
+        return m.encode()
 
     @classmethod
     def decode(cls, data: bytes) -> "BenchRecord":
-        if len(data) != _SIZE or data[:4] != _MAGIC:
-            raise ValueError("not a bench record")
-        v = struct.unpack(_FMT, data)
-        return cls(seq=v[1], t_s=v[2], q=np.array(v[3:6]), qd=np.array(v[6:9]),
-                   tau=np.array(v[9:12]), h_ref=v[12], torso_ref=v[13], enable=bool(v[14]),
-                   fresh=bool(v[15]), mode=v[16], faults=v[17], mpc_code=v[18],
-                   mpc_iters=v[19], mpc_grad_norm=v[20], mpc_solved=bool(v[21]),
-                   solve_us=v[22], alip=np.array(v[23:25]), plan=np.array(v[25:27]))
+        """ValueError for anything but a whole bench_record_t."""
+        try:
+            m = import_tpm().bench_record_t.decode(data)
+        except struct.error as e:
+            raise ValueError(f"truncated bench record: {e}") from None
+        kw = {n: np.array(v, float) if isinstance(v, (list, tuple)) else v
+              for n in m.__slots__ for v in [getattr(m, n)]}
+        kw["faults"] &= 0xFFFFFFFF
+        return cls(**kw)
 
     def output(self) -> StepOutput:
         return StepOutput(tau=self.tau.copy(), mode=self.mode, faults=self.faults,

@@ -10,6 +10,7 @@
 #include "tpm_joint_command_t.h"
 #include "tpm_reference_t.h"
 #include "tpm_controller_status_t.h"
+#include "tpm_bench_record_t.h"
 
 #define MAXBUF 512
 
@@ -62,6 +63,28 @@ static void fill(tpm_joint_state_t *js, tpm_joint_command_t *jc, tpm_reference_t
     cs->tick_us = 35.25; cs->mpc_us = 410.5;
 }
 
+static void fill_bench(tpm_bench_record_t *br) {
+    memset(br, 0, sizeof *br);
+    br->seq = 1499;
+    br->t_s = 1.499;
+    br->q[0] = 0.9381; br->q[1] = 1.3832; br->q[2] = -0.7505;
+    br->qd[0] = 0.125; br->qd[1] = -2.5; br->qd[2] = 1e-3;
+    br->tau[0] = -35.5; br->tau[1] = 250.0; br->tau[2] = -0.001;
+    br->h_ref = 0.8;
+    br->torso_ref = 1.5707963267948966;
+    br->enable = 1;
+    br->fresh = 0;
+    br->mode = 3;
+    br->faults = (int32_t)0x80000005u;
+    br->mpc_code = -2;
+    br->mpc_iters = 30;
+    br->mpc_grad_norm = 1.5e-7;
+    br->mpc_solved = 1;
+    br->solve_us = 12.75;
+    br->alip[0] = 0.0125; br->alip[1] = -1.75;
+    br->plan[0] = -1.5; br->plan[1] = 12.0;
+}
+
 #define DUMP(T, v) do { unsigned char b_[MAXBUF]; int n_ = T##_encode(b_, 0, MAXBUF, v); \
     if (n_ != T##_encoded_size(v)) return 2; \
     printf("%s %016llx ", #T, (unsigned long long)__##T##_get_hash()); \
@@ -78,6 +101,7 @@ int main(int argc, char **argv) {
     tpm_joint_command_t jc;
     tpm_reference_t rf;
     tpm_controller_status_t cs;
+    tpm_bench_record_t br;
     if (argc == 4 && strcmp(argv[1], "decode") == 0) {
         const char *type = argv[2];
         static unsigned char buf[MAXBUF];
@@ -87,6 +111,7 @@ int main(int argc, char **argv) {
         DECODE(tpm_joint_command_t);
         DECODE(tpm_reference_t);
         DECODE(tpm_controller_status_t);
+        DECODE(tpm_bench_record_t);
         return 3;
     }
     if (argc != 1) return 2;
@@ -95,5 +120,7 @@ int main(int argc, char **argv) {
     DUMP(tpm_joint_command_t, &jc);
     DUMP(tpm_reference_t, &rf);
     DUMP(tpm_controller_status_t, &cs);
+    fill_bench(&br);
+    DUMP(tpm_bench_record_t, &br);
     return 0;
 }

@@ -21,6 +21,7 @@ from hil_proc import report as _report
 from hil_proc import run as _run
 
 from sim_bridge.hil.can_transport import can_bus_load, can_frame_bits
+from sim_bridge.hil.lcm_types import BenchRecord, import_tpm
 
 REPO = Path(__file__).resolve().parents[2]
 NETNS_RUN = REPO / "tools" / "netns_run.sh"
@@ -134,3 +135,29 @@ def test_can_frame_bits_and_bus_load(tmp_path):
     span = frames[-1][0] - frames[0][0]
     assert b["wall_clock"]["span_s"] == pytest.approx(span)
     assert b["wall_clock"]["load"] == pytest.approx(72900 / span / 1e6)
+
+
+def test_bench_record_is_the_lcm_type():
+    """The <prefix>BENCH record is lcm/tpm/bench_record_t.lcm (one source for its wire
+    format): BenchRecord encodes to that type, field for field, and back; anything else
+    (cut short, another type) is refused with ValueError."""
+    import dataclasses
+    tpm = import_tpm()
+    assert [f.name for f in dataclasses.fields(BenchRecord)] == \
+        list(tpm.bench_record_t.__slots__)
+    r = BenchRecord(seq=7, t_s=0.007, q=np.array([0.9, 1.4, -0.75]), qd=np.array([0.1, 0, 0]),
+                    tau=np.array([-35.5, 250.0, 0.25]), h_ref=0.8, torso_ref=1.5, enable=True,
+                    fresh=False, mode=3, faults=0x80000005, mpc_code=-2, mpc_iters=9,
+                    mpc_grad_norm=1e-7, mpc_solved=True, solve_us=12.5,
+                    alip=np.array([0.01, -1.75]), plan=np.array([-1.5, 12.0]))
+    data = r.encode()
+    m = tpm.bench_record_t.decode(data)
+    assert (m.seq, m.mode, m.faults & 0xFFFFFFFF, list(m.tau)) == (7, 3, 0x80000005,
+                                                                    [-35.5, 250.0, 0.25])
+    back = BenchRecord.decode(data)
+    for f in dataclasses.fields(BenchRecord):
+        a, b = getattr(r, f.name), getattr(back, f.name)
+        assert np.array_equal(a, b) and type(a) is type(b), f.name
+    for bad in (data[:-1], tpm.joint_state_t().encode()):
+        with pytest.raises(ValueError):
+            BenchRecord.decode(bad)

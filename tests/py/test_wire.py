@@ -265,6 +265,9 @@ LCM_TYPES = {
     "controller_status_t": (["utime", "seq", "alip", "plan", "faults", "mode",
                              "n_bad_fingerprint", "n_truncated", "n_out_of_range", "n_stale",
                              "n_duplicate", "tick_us", "mpc_us"], ">qq2d2dib5i2d"),
+    "bench_record_t": (["seq", "t_s", "q", "qd", "tau", "h_ref", "torso_ref", "enable",
+                        "fresh", "mode", "faults", "mpc_code", "mpc_iters", "mpc_grad_norm",
+                        "mpc_solved", "solve_us", "alip", "plan"], ">qd3d3d3dddbbiiiidbd2d2d"),
 }
 # The values tests/lcm/lcm_dump.c fills in.
 FIXED: dict[str, dict[str, Any]] = {
@@ -280,6 +283,12 @@ FIXED: dict[str, dict[str, Any]] = {
                             "n_bad_fingerprint": 1, "n_truncated": 2, "n_out_of_range": 3,
                             "n_stale": 4, "n_duplicate": 5, "tick_us": 35.25,
                             "mpc_us": 410.5},
+    "bench_record_t": {"seq": 1499, "t_s": 1.499, "q": [0.9381, 1.3832, -0.7505],
+                       "qd": [0.125, -2.5, 1e-3], "tau": [-35.5, 250.0, -0.001],
+                       "h_ref": 0.8, "torso_ref": 1.5707963267948966, "enable": True,
+                       "fresh": False, "mode": 3, "faults": -2147483643, "mpc_code": -2,
+                       "mpc_iters": 30, "mpc_grad_norm": 1.5e-7, "mpc_solved": True,
+                       "solve_us": 12.75, "alip": [0.0125, -1.75], "plan": [-1.5, 12.0]},
 }
 
 
