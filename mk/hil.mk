@@ -7,8 +7,9 @@
 #   make hil-can               HVT in lock-step over SocketCAN vcan0, inside tools/vm/vm_run.sh
 #                              (a QEMU VM on machines without CAN); prints the run JSON
 #   make hil-rt                RIST (run 0, 5 s) in real time over LCM with 5 % drops and
-#                              2 ms delay, SCHED_FIFO when permitted, logged with lcm-logger
-#                              (build/hil/rt/run.lcmlog) and replayed (build/hil/rt/replay)
+#                              2 ms delay, SCHED_FIFO when permitted, logged
+#                              (sim_bridge.hil.lcm_logger)
+#                              to build/hil/rt/run.lcmlog and replayed (build/hil/rt/replay)
 #   make test-hil              tests/py/test_hil.py and test_hil_logs.py (start the runners)
 #
 # See docs/hil.md (logs, replay, CAN bus load, the real-time premise).

@@ -22,8 +22,8 @@
   permitted). "realtime_premise" says whether both sides kept their 1 ms ticks (worst
   stall under half the core's watchdog): a run where the platform stalled longer tests
   the machine, not the controller (docs/hil.md).
-- Logs: --lcm-log FILE records the run with lcm-logger (all channels, plus the bench's own
-  per-tick record on <prefix>BENCH); --can-log FILE (default DIR/candump.log with --out)
+- Logs: --lcm-log FILE records the run (sim_bridge.hil.lcm_logger: all channels, plus the
+  bench's own per-tick record on <prefix>BENCH); --can-log FILE (default DIR/candump.log with --out)
   writes the CAN frames in candump -l format and the JSON gets "can_bus_load".
   `hil replay LOG` rebuilds run.npz, run.json and the plots from an LCM log.
 
@@ -35,6 +35,7 @@ Fault injection (applied to what the bench sends; seeded by --fault-seed):
     --delay-ms MS  --jitter-ms MS     extra send delay (real-time mode; + U(0, jitter))
     --freeze-sensor-at S              joint readings stuck from t = S on (stuck sensor)
     --kill-firmware-at S              SIGKILL the firmware process at t = S
+    --logger-stall-ms MS              with --lcm-log: the logger stalls once for MS
 """
 from __future__ import annotations
 
@@ -83,7 +84,13 @@ def _parser() -> argparse.ArgumentParser:
                     help="real-time: SCHED_FIFO N for the bench, N + 1 for the firmware "
                          "(needs CAP_SYS_NICE; 0 = normal scheduling)")
     ap.add_argument("--lcm-log", type=Path, default=None, metavar="FILE",
-                    help="LCM: record the run with lcm-logger (replay: hil replay FILE)")
+                    help="LCM: record the run (sim_bridge.hil.lcm_logger; replay: hil "
+                         "replay FILE)")
+    ap.add_argument("--log-queue", type=int, default=None, metavar="N",
+                    help="the logger's subscription queue in messages (default "
+                         "sim_bridge.hil.lcm_logger.QUEUE_CAPACITY; lcm-logger's was 30)")
+    ap.add_argument("--logger-stall-ms", type=float, default=0.0, metavar="MS",
+                    help="fault injection: the logger stalls once for MS, 1000 events in")
     ap.add_argument("--can-log", type=Path, default=None, metavar="FILE",
                     help="CAN: candump -l format frame log (default DIR/candump.log)")
     return ap
@@ -97,6 +104,10 @@ def main(argv: list[str]) -> int:
     if not 0 <= a.rt_priority <= 98:
         print("sim_bridge hil: --rt-priority must be in 0..98", file=sys.stderr)
         return 2
+    if (a.log_queue is not None and a.log_queue < 1) or a.logger_stall_ms < 0:
+        print("sim_bridge hil: --log-queue must be >= 1 and --logger-stall-ms >= 0",
+              file=sys.stderr)
+        return 2
     for name in ("drop", "duplicate", "reorder", "bitflip"):
         if not 0.0 <= getattr(a, name) <= 1.0:
             print(f"sim_bridge hil: --{name} must be a rate in [0, 1]", file=sys.stderr)
@@ -109,11 +120,13 @@ def main(argv: list[str]) -> int:
     faults = Faults(drop=a.drop, duplicate=a.duplicate, reorder=a.reorder, bitflip=a.bitflip,
                     delay_ms=a.delay_ms, jitter_ms=a.jitter_ms,
                     freeze_sensor_at=a.freeze_sensor_at,
-                    kill_firmware_at=a.kill_firmware_at, seed=a.fault_seed)
+                    kill_firmware_at=a.kill_firmware_at,
+                    logger_stall_ms=a.logger_stall_ms, seed=a.fault_seed)
     opts = HilOptions(mode=a.mode, firmware=a.firmware, attach=a.attach, lcm_url=a.lcm_url,
                       can_if=a.can_if, timeout_ms=a.timeout_ms,
                       motor_timeout_ms=a.motor_timeout_ms, faults=faults,
-                      rt_priority=a.rt_priority, lcm_log=a.lcm_log, can_log=a.can_log)
+                      rt_priority=a.rt_priority, lcm_log=a.lcm_log, can_log=a.can_log,
+                      log_queue=a.log_queue)
     if a.transport == "can" and opts.can_log is None and a.out is not None:
         opts.can_log = Path(a.out) / "candump.log"
     for f in (opts.lcm_log, opts.can_log):

@@ -8,10 +8,11 @@ the command arrives. The reference is published before the state whenever it cha
 (one UDP socket, one multicast group: the firmware reads them in send order).
 Real-time: see sim_bridge.hil.cli.
 
-Logging (--lcm-log FILE): lcm-logger (the lcm package's) records every channel of the run.
-It is started before the firmware and counted ready once its file holds a probe sent on
-<prefix>LOG_SYNC ("start"); "end" is sent after the last tick, so a replay can tell a
-complete log from a cut one. While logging, the bench also publishes its own record of
+Logging (--lcm-log FILE): sim_bridge.hil.lcm_logger records every channel of the run, with
+a subscription queue deep enough for the stalls measured (lcm-logger's 30 were not). It
+is started before the firmware and counted ready once it has logged a probe sent on
+<prefix>LOG_SYNC ("start"); "end" is sent after the last tick and ends it, so a replay
+can tell a complete log from a cut one; its summary is "hil" -> "lcm_logger". While logging, the bench also publishes its own record of
 each tick on <prefix>BENCH (sim_bridge.hil.lcm_types.BenchRecord: the measurement it was
 given, the torque it applied and the controller fields it recorded), so `hil replay` rebuilds
 run.npz exactly, also in real-time runs with dropped or delayed messages.
@@ -35,68 +36,9 @@ from ..transport import ControllerSettings, StepInput, StepOutput
 from .clock import WallClock, percentiles, realtime_premise
 from .faults import FaultInjector, MotorHold
 from .firmware import FirmwareHost
+from .lcm_logger import LcmLogger
 from .lcm_types import BenchRecord, import_tpm
 from .options import HilOptions
-
-
-def lcm_logger_exe() -> str:
-    """lcm-logger of the lcm package: next to this interpreter (a venv), else on PATH."""
-    import shutil
-    here = Path(sys.executable).parent / "lcm-logger"
-    return str(here) if here.exists() else (shutil.which("lcm-logger") or "lcm-logger")
-
-
-class LcmLogger:
-    """lcm-logger as a child process, writing `path` (see the module docstring)."""
-
-    def __init__(self, path: Path, url: str, lc: Any, sync_channel: str,
-                 timeout_s: float = 10.0):
-        self.path, self.lc, self.sync = Path(path), lc, sync_channel
-        if self.path.exists():
-            self.path.unlink()
-        # A 4 MiB socket buffer (the kernel's usual rmem_max) rides out a stalled logger;
-        # the default 208 KiB holds about 60 ms of this run's traffic.
-        if "recv_buf_size" not in url:
-            url += ("&" if "?" in url else "?") + "recv_buf_size=4194304"
-        # lcm-logger's subscription keeps LCM's default of 30 queued messages and drops
-        # the rest without a word. Started from a SCHED_FIFO bench it would inherit the
-        # bench's priority, and the bench's catch-up burst after a stall (it does not
-        # block) starves it past that. So it runs one level above the bench, with the
-        # firmware: it preempts the bench, never the controller.
-        rt = [] if os.sched_getscheduler(0) != os.SCHED_FIFO else [
-            "chrt", "-f", str(min(os.sched_getparam(0).sched_priority + 1, 99))]
-        self.proc = subprocess.Popen(
-            [*rt, lcm_logger_exe(), "-f", "-q", "--flush-interval=10", f"--lcm-url={url}",
-             str(self.path)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE, text=True)
-        deadline = time.perf_counter() + timeout_s
-        while not (self.path.exists() and self.path.stat().st_size > 0):
-            if self.proc.poll() is not None or time.perf_counter() > deadline:
-                err = self.proc.stderr.read() if self.proc.poll() is not None else ""
-                self.stop()
-                raise RuntimeError(f"lcm-logger did not start logging {self.path}: {err}")
-            self.lc.publish(self.sync, b"start")
-            time.sleep(0.02)
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            # "end" is the last event: wait until the file has grown past it (the logger
-            # flushes every 10 ms), since SIGINT drops what it has not written yet.
-            time.sleep(0.05)
-            size0 = self.path.stat().st_size if self.path.exists() else 0
-            self.lc.publish(self.sync, b"end")
-            deadline = time.perf_counter() + 3.0
-            while time.perf_counter() < deadline and self.proc.poll() is None:
-                time.sleep(0.02)
-                if self.path.exists() and self.path.stat().st_size > size0:
-                    break
-            time.sleep(0.05)
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
 
 
 class LcmTransport(FirmwareHost):
@@ -112,6 +54,7 @@ class LcmTransport(FirmwareHost):
         self.subs = [self.lc.subscribe(self.ch["cmd"], self._on_cmd),
                      self.lc.subscribe(self.ch["status"], self._on_status)]
         self.logger: LcmLogger | None = None
+        self.logger_summary: dict[str, Any] | None = None
         self._init_run()
 
     # ------------------------------------------------------------ lifecycle
@@ -128,7 +71,7 @@ class LcmTransport(FirmwareHost):
         self.inj = FaultInjector(self.opts.faults)
         self.clock = WallClock()
         # A logged lock-step run is paced at 1 kHz: unpaced, the bench and firmware exchange
-        # several thousand messages a second and lcm-logger, a separate UDP subscriber whose
+        # several thousand messages a second and the logger, a separate UDP subscriber whose
         # socket buffer rmem_max caps at ~208 KiB, falls behind and the kernel drops them.
         self.log_pace = WallClock()
         self.frozen: tuple[np.ndarray, np.ndarray] | None = None
@@ -144,15 +87,18 @@ class LcmTransport(FirmwareHost):
         self._stop_fw()
         self._init_run()
         if self.opts.lcm_log is not None and self.logger is None:
+            p = self.opts.channel_prefix
+            q = {} if self.opts.log_queue is None else {"queue": self.opts.log_queue}
             self.logger = LcmLogger(Path(self.opts.lcm_log), self.opts.lcm_url, self.lc,
-                                    self.opts.channel_prefix + "LOG_SYNC")
+                                    p + "LOG_SYNC", p + "BENCH",
+                                    stall_ms=self.opts.faults.logger_stall_ms, **q)
         self._start_fw(settings)
         self._stepped = False
 
     def close(self) -> None:
         self._stop_fw()
         if self.logger is not None:
-            self.logger.stop()
+            self.logger_summary = self.logger.stop()
             self.logger = None
         for s in self.subs:
             try:
@@ -310,6 +256,7 @@ class LcmTransport(FirmwareHost):
                 "n_duplicate": s.n_duplicate, "mode": s.mode, "faults": s.faults},
             "firmware": self.fw_summary,
             "lcm_log": None if self.opts.lcm_log is None else str(self.opts.lcm_log),
+            "lcm_logger": self.logger_summary,
         }
         if self.opts.mode == "realtime":
             rep["bench_deadline_misses"] = self.clock.misses

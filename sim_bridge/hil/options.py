@@ -19,12 +19,13 @@ class Faults:
     jitter_ms: float = 0.0
     freeze_sensor_at: float | None = None
     kill_firmware_at: float | None = None
+    logger_stall_ms: float = 0.0           # --lcm-log: stall the logger once this long
     seed: int = 0
 
     def any(self) -> bool:
         return bool(self.drop or self.duplicate or self.reorder or self.bitflip
                     or self.delay_ms or self.jitter_ms or self.freeze_sensor_at is not None
-                    or self.kill_firmware_at is not None)
+                    or self.kill_firmware_at is not None or self.logger_stall_ms)
 
 
 @dataclass
@@ -41,7 +42,9 @@ class HilOptions:
     start_timeout_s: float = 20.0          # firmware start-up (the VM is slow)
     faults: Faults = field(default_factory=Faults)
     rt_priority: int = 0                   # real-time: bench SCHED_FIFO N, firmware N + 1
-    lcm_log: Path | None = None            # record the LCM run with lcm-logger
+    lcm_log: Path | None = None            # record the LCM run (sim_bridge.hil.lcm_logger)
+    log_queue: int | None = None           # its subscription queue (messages); None: the
+                                           # logger's QUEUE_CAPACITY
     can_log: Path | None = None            # write the CAN frames (candump -l format)
 
 

@@ -117,12 +117,12 @@ def _rist_ok(res: dict) -> None:
     assert res["joint_limit_hits"] == 0 and res["torque_over_limit"] == 0, res
 
 
-def _rt_attempt(out: Path, log: Path | None) -> dict:
+def _rt_attempt(out: Path, log: Path | None, extra: tuple[str, ...] | list[str] = ()) -> dict:
     """One real-time RIST run over LCM (5 % drops, 2 ms delay); its JSON, summary printed."""
     args = [str(NETNS_RUN), PY, "-m", "sim_bridge", "hil", str(RIST), "--transport", "lcm",
             "--mode", "realtime", "--duration", str(RIST_RT_S), "--run-index",
             str(RIST_RT_INDEX), "--drop", "0.05", "--delay-ms", "2", "--rt-priority", "20",
-            "--out", str(out), "--no-plots"]
+            "--out", str(out), "--no-plots", *extra]
     p = _run(args + (["--lcm-log", str(log)] if log else []), 300)
     assert p.returncode == 0, _report(p)
     res = _last_json(p)
@@ -173,29 +173,41 @@ def test_lcm_realtime_faults_rist(tmp_path):
 
 
 def test_lcm_realtime_log_replay(tmp_path):
-    """The same real-time run, logged with lcm-logger: replaying the log into the bench
-    gives the live run.npz exactly. Real-time logs can lack records: lcm-logger keeps
-    LCM's default of 30 queued messages per subscription and drops the rest silently
-    after a machine pause (docs/hil.md; measured 2 of 5 logs with 3-36 of 5000 lost, since
-    it runs above the bench's priority). A log with a gap cannot replay exactly, so up to
-    RT_ATTEMPTS runs, and a skip with the record counts if no log is complete."""
-    gaps = []
-    for attempt in range(RT_ATTEMPTS):
-        out, log = tmp_path / f"rt{attempt}", tmp_path / f"rt{attempt}.lcmlog"
-        res = _rt_attempt(out, log)
-        r = _run([PY, "-m", "sim_bridge", "hil", "replay", str(log), "--scenario", str(RIST),
-                  "--run-index", str(RIST_RT_INDEX), "--out", str(out / "replay"),
-                  "--no-plots"], 300)
-        assert r.returncode == 0, _report(r)
-        rp = _last_json(r)["replay"]
-        if rp["complete"] and rp["records"] == res["ticks"]:
-            break
-        gaps.append({"records": rp["records"], "ticks": res["ticks"],
-                     "complete": rp["complete"]})
-    else:
-        pytest.skip(f"lcm-logger missed records in all {RT_ATTEMPTS} logs: {gaps}")
+    """The same real-time run, logged, with the logger stalled 150 ms 1000 events in (on
+    top of the machine's own pauses): the log keeps every record, the logger reports the
+    stall it rode out, and replaying the log into the bench gives the live run.npz
+    exactly. (lcm-logger's 30-message queue lost records at such stalls: the test below.)"""
+    out, log = tmp_path / "rt", tmp_path / "rt.lcmlog"
+    res = _rt_attempt(out, log, ["--logger-stall-ms", "150"])
+    lg = res["hil"]["lcm_logger"]
+    print("logger:", lg)
+    assert lg["end_seen"] and lg["max_tick_gap_ms"] >= 150.0, lg
+    assert lg["channels"]["TPM_BENCH"] == res["ticks"], lg
+    r = _run([PY, "-m", "sim_bridge", "hil", "replay", str(log), "--scenario", str(RIST),
+              "--run-index", str(RIST_RT_INDEX), "--out", str(out / "replay"),
+              "--no-plots"], 300)
+    assert r.returncode == 0, _report(r)
+    rp = _last_json(r)["replay"]
+    assert rp["complete"] and rp["records"] == res["ticks"] and rp["seq_gaps"] == 0, rp
     a, b = np.load(out / "run.npz"), np.load(out / "replay" / "run.npz")
     assert [k for k in a.files if not np.array_equal(a[k], b[k])] == []
+
+
+def test_lcm_logger_stall_with_a_short_queue_loses_records(tmp_path):
+    """The check above can fail: with lcm-logger's queue of 30 messages the same 150 ms
+    stall (2 s run) loses bench records, and the replay says so."""
+    log = tmp_path / "q30.lcmlog"
+    p = _run([str(NETNS_RUN), PY, "-m", "sim_bridge", "hil", str(RIST), "--transport", "lcm",
+              "--mode", "realtime", "--duration", "2", "--run-index", str(RIST_RT_INDEX),
+              "--no-plots", "--lcm-log", str(log), "--log-queue", "30",
+              "--logger-stall-ms", "150"], 300)
+    assert p.returncode == 0, _report(p)
+    res = _last_json(p)
+    r = _run([PY, "-m", "sim_bridge", "hil", "replay", str(log), "--no-plots"], 300)
+    assert r.returncode == 0, _report(r)
+    rp = _last_json(r)["replay"]
+    print("queue 30:", res["hil"]["lcm_logger"], rp["records"], rp["seq_gaps"])
+    assert rp["records"] < res["ticks"] and rp["seq_gaps"] >= 1, rp
 
 
 LCM_MALFORMED = textwrap.dedent("""

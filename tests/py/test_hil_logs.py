@@ -1,4 +1,4 @@
-"""HIL logs (SPEC 7, 8): an LCM run recorded with lcm-logger replays into the bench
+"""HIL logs (SPEC 7, 8): an LCM run recorded by the bench's logger replays into the bench
 (`python -m sim_bridge hil replay LOG`) and gives the live run's run.npz; the CAN frame log
 is candump -l format and its bus load is counted per classic CAN frame.
 
@@ -49,7 +49,7 @@ def _differing(a, b, skip=()) -> list[str]:
 
 
 def test_lcm_log_replay_matches_live(tmp_path):
-    """1.5 s lock-step run over LCM recorded with lcm-logger: `hil replay` gives the live
+    """1.5 s lock-step run over LCM, logged: `hil replay` gives the live
     run.npz bit for bit (every column), with or without the scenario file; read from the
     standard channels only (as a log of another bench), everything but mpc_solved (not on
     the wire) still matches."""
@@ -58,31 +58,18 @@ def test_lcm_log_replay_matches_live(tmp_path):
     scn = tmp_path / "hvt_short.toml"
     scn.write_text(SHORT_HVT)
     log = tmp_path / "run.lcmlog"
-    # lcm-logger is a separate UDP subscriber: when this shared machine stalls it for longer
-    # than its socket buffer holds (rmem_max caps it at ~208 KiB, ~60 ms of this run), the
-    # kernel drops messages and the log has gaps, which the replay reports. That is UDP's
-    # behaviour, not the replay's; so a run whose log came out incomplete is repeated (at
-    # most 5 times, each reported), the replay is then checked on a complete log, and the
-    # test skips, saying so, if no run gave one.
-    for attempt in range(5):
-        p = _run([str(NETNS_RUN), PY, "-m", "sim_bridge", "hil", str(scn), "--transport",
-                  "lcm", "--out", str(tmp_path / "live"), "--no-plots", "--lcm-log", str(log)],
-                 300)
-        assert p.returncode == 0, _report(p)
-        assert _last_json(p)["hil"]["lockstep_timeouts"] == 0
-        probe = _run([PY, "-m", "sim_bridge", "hil", "replay", str(log), "--out",
-                      str(tmp_path / "probe"), "--no-plots"], 300)
-        assert probe.returncode == 0, _report(probe)
-        rp = _last_json(probe)["replay"]
-        if rp["complete"] and rp["records"] == 1500 and rp["seq_gaps"] == 0:
-            break
-        print(f"attempt {attempt + 1}: lcm-logger lost messages (records {rp['records']}, "
-              f"seq gaps {rp['seq_gaps']}); repeating the run")
-    else:
-        # Every attempt lost UDP messages on the way to the logger: the environment, not the
-        # replay, is what failed; the replay's exactness cannot be judged on a gapped log.
-        pytest.skip(f"lcm-logger lost messages in all 5 runs (last: records {rp['records']} "
-                    f"of 1500, seq gaps {rp['seq_gaps']}): UDP drops on this machine")
+    # One run: the logger's queue rides out this machine's stalls (docs/hil.md), so the log
+    # must be complete (lcm-logger's 30-message queue once needed up to 5 attempts here).
+    p = _run([str(NETNS_RUN), PY, "-m", "sim_bridge", "hil", str(scn), "--transport",
+              "lcm", "--out", str(tmp_path / "live"), "--no-plots", "--lcm-log", str(log)],
+             300)
+    assert p.returncode == 0, _report(p)
+    assert _last_json(p)["hil"]["lockstep_timeouts"] == 0
+    probe = _run([PY, "-m", "sim_bridge", "hil", "replay", str(log), "--out",
+                  str(tmp_path / "probe"), "--no-plots"], 300)
+    assert probe.returncode == 0, _report(probe)
+    rp = _last_json(probe)["replay"]
+    assert rp["complete"] and rp["records"] == 1500 and rp["seq_gaps"] == 0, rp
     live = np.load(tmp_path / "live" / "run.npz")
     for name, extra, skip in (("scn", ["--scenario", str(scn)], ()),
                               ("bare", [], META),
