@@ -1,7 +1,7 @@
 """The firmware host process (build/host/bc_fw) and its lifecycle, shared by the LCM and
 CAN transports: start with the run's settings, wait for "bc_fw: ready", stop with its JSON
 summary, or kill it (fault injection); and the sim-side faults on the firmware and the
-sensor. Imports only sim_bridge.hil.options of the package."""
+sensor. Imports only sim_bridge.hil.options and .proc of the package."""
 from __future__ import annotations
 
 import json
@@ -15,6 +15,7 @@ import numpy as np
 
 from ..transport import ControllerSettings
 from .options import HilOptions
+from .proc import die_with_parent
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_FIRMWARE = REPO / "build" / "host" / "bc_fw"
@@ -35,7 +36,8 @@ class FirmwareProcess:
     def __init__(self, args: list[str]):
         self.args = args
         self.proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True)
+                                     stderr=subprocess.PIPE, text=True,
+                                     preexec_fn=die_with_parent)
         self.ready = threading.Event()
         self.stderr_lines: list[str] = []
         self._t = threading.Thread(target=self._read_stderr, daemon=True)

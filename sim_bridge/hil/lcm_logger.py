@@ -7,7 +7,7 @@ rest without a word, so a logger stalled for more than about 8 ms of this bench'
 (about 4 messages per 1 ms tick) lost records (docs/hil.md). Here the subscription's
 queue holds QUEUE_CAPACITY messages.
 
-    python sim_bridge/hil/lcm_logger.py FILE [--lcm-url URL] [--sync-channel CH]
+    python -m sim_bridge.hil.lcm_logger FILE [--lcm-url URL] [--sync-channel CH]
         [--tick-channel CH] [--queue N] [--stall-ms MS --stall-after N]
 
 Protocol with the bench (LcmLogger below):
@@ -27,7 +27,6 @@ no receive time), so after a stall they bunch up; replay does not use them.
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import os
 import select
@@ -38,6 +37,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .proc import die_with_parent
+
 # Messages the subscription may queue while the logger is stalled. LCM 1.5's udpm provider
 # holds at most 2000 received messages (LCM_DEFAULT_RECV_BUFS), so a deeper queue holds no
 # more: about 500 ms of this bench's traffic (about 4 messages per 1 ms tick). Measured
@@ -45,13 +46,6 @@ from typing import Any
 # 134 of 2000; the longest machine stall measured on the build VM was 168 ms.
 QUEUE_CAPACITY = 2000
 LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
-_PR_SET_PDEATHSIG = 1
-
-
-def die_with_parent() -> None:
-    """preexec_fn of a child: SIGTERM when the process that started it dies (a test killed
-    on timeout must not leave it running)."""
-    ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 class LcmLogger:
@@ -72,13 +66,17 @@ class LcmLogger:
         # level above the bench, with the firmware.
         rt = [] if os.sched_getscheduler(0) != os.SCHED_FIFO else [
             "chrt", "-f", str(min(os.sched_getparam(0).sched_priority + 1, 99))]
-        args = [*rt, sys.executable, str(Path(__file__).resolve()), str(self.path),
+        args = [*rt, sys.executable, "-m", "sim_bridge.hil.lcm_logger", str(self.path),
                 "--lcm-url", url, "--sync-channel", sync_channel, "--tick-channel",
                 tick_channel, "--queue", str(queue)]
         if stall_ms > 0:
             args += ["--stall-ms", str(stall_ms), "--stall-after", str(stall_after)]
+        # the package as this process found it, whatever the child's sys.path
+        root = str(Path(__file__).resolve().parents[2])
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+            filter(None, [root, os.environ.get("PYTHONPATH")])))
         self.proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True,
+                                     stderr=subprocess.PIPE, text=True, env=env,
                                      preexec_fn=die_with_parent)
         deadline = time.perf_counter() + timeout_s
         while True:

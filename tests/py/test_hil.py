@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hil_proc import last_json as _last_json
+from hil_proc import no_leftover_processes  # noqa: F401 - autouse: nothing left running
 from hil_proc import report as _report
 from hil_proc import run as _run
 

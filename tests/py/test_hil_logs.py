@@ -9,15 +9,21 @@ is checked in tests/py/test_hil.py, next to the VM run that writes it.
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import can
 import numpy as np
 import pytest
 from hil_proc import last_json as _last_json
+from hil_proc import no_leftover_processes  # noqa: F401 - autouse: nothing left running
 from hil_proc import report as _report
+from hil_proc import TOKEN, leftovers
 from hil_proc import run as _run
 
 from sim_bridge.hil.can_transport import can_bus_load, can_frame_bits
@@ -148,3 +154,49 @@ def test_bench_record_is_the_lcm_type():
     for bad in (data[:-1], tpm.joint_state_t().encode()):
         with pytest.raises(ValueError):
             BenchRecord.decode(bad)
+
+
+def test_timeout_ends_the_whole_process_group():
+    """A command that times out is killed with everything it started (here a background
+    sleep its shell would leave behind)."""
+    with pytest.raises(pytest.fail.Exception, match="timed out"):
+        _run(["bash", "-c", "sleep 60 & sleep 60"], 1.0)
+    assert leftovers() == []
+
+
+def test_bench_killed_its_children_die_too(tmp_path):
+    """SIGKILL the bench (as a timeout would) in the middle of a logged real-time run: the
+    firmware and the logger it started die with it (PR_SET_PDEATHSIG), leaving nothing
+    bound to the multicast group."""
+    if not FW.exists():
+        pytest.fail(f"{FW} is missing: run `make bc_fw`")
+    env = dict(os.environ, **dict([TOKEN.split("=", 1)]))
+    log = tmp_path / "killed.lcmlog"
+    p = subprocess.Popen([str(NETNS_RUN), PY, "-m", "sim_bridge", "hil",
+                          str(REPO / "tests" / "scenarios" / "rist.toml"), "--transport", "lcm",
+                          "--mode", "realtime", "--duration", "30", "--no-plots",
+                          "--lcm-log", str(log)], cwd=REPO, env=env,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True)
+    try:
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not (
+                any("bc_fw" in x for x in leftovers())
+                and any("lcm_logger" in x for x in leftovers())):
+            assert p.poll() is None, "the bench exited before its children started"
+            time.sleep(0.1)
+        kids = [x for x in leftovers() if "bc_fw" in x or "lcm_logger" in x]
+        assert len(kids) >= 2, leftovers()
+        os.kill(p.pid, signal.SIGKILL)          # the bench only, not its group
+        p.wait()
+        end = time.monotonic() + 5
+        while (left := leftovers()) and time.monotonic() < end:
+            time.sleep(0.1)
+        assert left == [], f"left running after the bench was killed: {left}"
+    finally:
+        if p.poll() is None:
+            p.kill()
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass

@@ -120,7 +120,7 @@ def test_imports_have_no_cycle() -> None:
     # The shared HIL parts import no transport, replay or command line of the package.
     upper = {"sim_bridge.hil.lcm_transport", "sim_bridge.hil.can_transport",
              "sim_bridge.hil.transports", "sim_bridge.hil.replay", "sim_bridge.hil.cli"}
-    for m in ("options", "clock", "faults", "firmware", "lcm_types"):
+    for m in ("options", "clock", "proc", "faults", "firmware", "lcm_types", "lcm_logger"):
         name = f"sim_bridge.hil.{m}"
         assert not g[name] & upper, (name, g[name] & upper)
         assert "sim_bridge.runner" not in g[name], name

@@ -1,0 +1,13 @@
+"""Child processes of the bench die with it. Imports nothing of the package."""
+from __future__ import annotations
+
+import ctypes
+import signal
+
+_PR_SET_PDEATHSIG = 1          # linux/prctl.h
+
+
+def die_with_parent() -> None:
+    """preexec_fn of a child: the kernel sends it SIGTERM when the bench dies, however (a
+    test that kills the bench on a timeout must not leave bc_fw or the logger running)."""
+    ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
