@@ -14,6 +14,8 @@ void Reset_Handler(void);
 void bc_board_start(void) __attribute__((noreturn, used));
 void bc_board_fault(const uint32_t *frame, uint32_t exc_return) __attribute__((noreturn, used));
 void bc_fault_entry(void);
+/* Images with a 1 kHz tick define it; elsewhere a SysTick is unexpected (a fault). */
+void SysTick_Handler(void) __attribute__((weak, alias("bc_fault_entry")));
 
 #define BC_N_IRQ 96  /* covers STM32F405 (82) and the MPS2 images */
 
@@ -30,7 +32,7 @@ const bc_vector_t bc_vector_table[16 + BC_N_IRQ] = {
     [11] = bc_fault_entry,                /* SVCall */
     [12] = bc_fault_entry,                /* DebugMonitor */
     [14] = bc_fault_entry,                /* PendSV */
-    [15] = bc_fault_entry,                /* SysTick */
+    [15] = SysTick_Handler,               /* SysTick */
     [16 ... 16 + BC_N_IRQ - 1] = bc_fault_entry,  /* no interrupt is expected */
 };
 
