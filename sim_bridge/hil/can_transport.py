@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from ..transport import ControllerSettings, StepInput, StepOutput
-from .clock import WallClock, percentiles, realtime_premise
+from .clock import WallClock, percentiles, realtime_report
 from .faults import FaultInjector
 from .firmware import REPO, FirmwareHost
 from .options import HilOptions
@@ -282,11 +282,7 @@ class CanTransport(FirmwareHost):
 
     # ------------------------------------------------------------ step
     def step(self, inp: StepInput) -> StepOutput:
-        if self.fw is None and not self.opts.attach:
-            self.reset(self.settings)
-        self._stepped = True
-        self.steps += 1
-        self._maybe_kill(inp.t_s)
+        self._begin_step(inp.t_s)
         q, qd = self._sensed(inp.q, inp.qd, inp.t_s)
         self.q, self.qd = q.copy(), qd.copy()
         now_ms = inp.t_s * 1e3
@@ -334,7 +330,6 @@ class CanTransport(FirmwareHost):
 
     # ------------------------------------------------------------ report
     def report(self) -> dict[str, Any]:
-        jitter = np.asarray(self.clock.late_us[1:], float)
         rep: dict[str, Any] = {
             "transport": "can", "mode": self.opts.mode, "can_if": self.opts.can_if,
             "steps": self.steps, "lockstep_timeouts": self.timeouts,
@@ -344,16 +339,12 @@ class CanTransport(FirmwareHost):
             "reply_to_command_us": percentiles(self.rtt_us),
             "driver_rx": dict(self.rx),
             "motor_mode_at_end": [bool(x) for x in self.motor_mode],
-            "faults_injected": dict(self.inj.n, **{
-                k: v for k, v in vars(self.opts.faults).items() if k != "seed"}),
+            "faults_injected": self.inj.report(),
             "killed_at_s": self.killed_at,
             "firmware": self.fw_summary,
         }
         if self.opts.mode == "realtime":
-            rep["bench_deadline_misses"] = self.clock.misses
-            rep["bench_tick_lateness_us"] = percentiles(jitter)
-            rep["bench_jitter_us_std"] = float(jitter.std()) if jitter.size else None
-            rep["realtime_premise"] = realtime_premise(jitter, self.fw_summary)
+            rep.update(realtime_report(self.clock, self.fw_summary))
         if self.log is not None:
             self.log.stop()
             rep["can_bus_load"] = can_bus_load(self.opts.can_log, self.steps)

@@ -120,3 +120,11 @@ def realtime_premise(bench_late_us: list[float] | np.ndarray,
             "firmware_late_max_us": None if f is None else float(f), "held": bool(held)}
 
 
+def realtime_report(clock: WallClock, fw: dict[str, Any] | None) -> dict[str, Any]:
+    """The bench side of a real-time run for the transports' reports: deadline misses, tick
+    lateness (us, the first tick excluded: it sets the clock) and the premise."""
+    late = np.asarray(clock.late_us[1:], float)
+    return {"bench_deadline_misses": clock.misses,
+            "bench_tick_lateness_us": percentiles(late),
+            "bench_jitter_us_std": float(late.std()) if late.size else None,
+            "realtime_premise": realtime_premise(late, fw)}

@@ -83,6 +83,10 @@ class FaultInjector:
                 out.append(it)
         return self._release(now_s) + out
 
+    def report(self) -> dict[str, Any]:
+        """What was injected (counts) and asked for (the Faults settings but the seed)."""
+        return dict(self.n, **{k: v for k, v in vars(self.f).items() if k != "seed"})
+
     def _release(self, now_s: float) -> list[Any]:
         if not self.delayed:
             return []

@@ -142,6 +142,16 @@ class FirmwareHost:
     def _after_fw_stop(self) -> None:
         """Hook: what a transport collects once its firmware has exited."""
 
+    def _begin_step(self, t_s: float) -> None:
+        """How every transport's tick starts: a firmware for a run not yet reset (the
+        transport's reset), the step count (self.steps, reset with each run), the kill
+        fault."""
+        if self.fw is None and not self.opts.attach:
+            self.reset(self.settings)          # type: ignore[attr-defined]
+        self._stepped = True
+        self.steps += 1                        # type: ignore[attr-defined]
+        self._maybe_kill(t_s)
+
     # Sim-side faults on the firmware and the sensor; self.killed_at and self.frozen are
     # reset with each run (the transports' _init_run).
     def _maybe_kill(self, t_s: float) -> None:

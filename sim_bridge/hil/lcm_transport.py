@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from ..transport import ControllerSettings, StepInput, StepOutput
-from .clock import WallClock, percentiles, realtime_premise
+from .clock import WallClock, percentiles, realtime_report
 from .faults import FaultInjector, MotorHold
 from .firmware import FirmwareHost
 from .lcm_logger import LcmLogger
@@ -170,11 +170,7 @@ class LcmTransport(FirmwareHost):
 
     # ------------------------------------------------------------ step
     def step(self, inp: StepInput) -> StepOutput:
-        if self.fw is None and not self.opts.attach:
-            self.reset(self.settings)
-        self._stepped = True
-        self.steps += 1
-        self._maybe_kill(inp.t_s)
+        self._begin_step(inp.t_s)
         now_ms = inp.t_s * 1e3
         if self.opts.mode == "realtime":
             self.clock.wait()
@@ -237,7 +233,6 @@ class LcmTransport(FirmwareHost):
     # ------------------------------------------------------------ report
     def report(self) -> dict[str, Any]:
         s = self.status
-        jitter = np.asarray(self.clock.late_us[1:], float)
         rep: dict[str, Any] = {
             "transport": "lcm", "mode": self.opts.mode, "lcm_url": self.opts.lcm_url,
             "steps": self.steps, "lockstep_timeouts": self.timeouts,
@@ -247,8 +242,7 @@ class LcmTransport(FirmwareHost):
             "motor_timeout_ms": self.opts.motor_timeout_ms,
             "round_trip_us": percentiles(self.rtt_us),
             "bad_rx": self.bad_rx,
-            "faults_injected": dict(self.inj.n, **{
-                k: v for k, v in vars(self.opts.faults).items() if k != "seed"}),
+            "faults_injected": self.inj.report(),
             "killed_at_s": self.killed_at,
             "firmware_status": None if s is None else {
                 "n_bad_fingerprint": s.n_bad_fingerprint, "n_truncated": s.n_truncated,
@@ -259,8 +253,5 @@ class LcmTransport(FirmwareHost):
             "lcm_logger": self.logger_summary,
         }
         if self.opts.mode == "realtime":
-            rep["bench_deadline_misses"] = self.clock.misses
-            rep["bench_tick_lateness_us"] = percentiles(jitter)
-            rep["bench_jitter_us_std"] = float(jitter.std()) if jitter.size else None
-            rep["realtime_premise"] = realtime_premise(jitter, self.fw_summary)
+            rep.update(realtime_report(self.clock, self.fw_summary))
         return rep
