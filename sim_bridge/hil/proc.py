@@ -5,9 +5,11 @@ import ctypes
 import signal
 
 _PR_SET_PDEATHSIG = 1          # linux/prctl.h
+# Looked up here, in the parent: the child between fork and exec should not load anything.
+_prctl = ctypes.CDLL(None, use_errno=True).prctl
 
 
 def die_with_parent() -> None:
     """preexec_fn of a child: the kernel sends it SIGTERM when the bench dies, however (a
     test that kills the bench on a timeout must not leave bc_fw or the logger running)."""
-    ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    _prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM))
