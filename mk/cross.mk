@@ -151,7 +151,8 @@ check-noheap: $(NOHEAP_ELF) $(NOHEAP_CANARY)
 
 # ---- QEMU TCG instruction-count plugin (host) ----
 QEMU_PLUGIN := $(CROSS)/tools/libinsn_count.so
-$(QEMU_PLUGIN): tools/qemu_plugin/insn_count.c tools/qemu_plugin/qemu_plugin_v1.h
+$(QEMU_PLUGIN): tools/qemu_plugin/insn_count.c tools/qemu_plugin/qemu_plugin_v1.h \
+    tools/qemu_plugin/m4_cycles.h
 	@mkdir -p $(@D)
 	$(CC) -std=c11 -D_GNU_SOURCE -O2 -Wall -Wextra -Werror -fvisibility=hidden -shared -fPIC \
 	  $< -o $@

@@ -1,7 +1,8 @@
 """Command line of the bench: `python -m sim_bridge COMMAND ...`.
 
-    run SCENARIO.toml [--transport inproc|lcm|can] [--out DIR] [--seed N] [--video]
+    run SCENARIO.toml [--transport inproc|lcm|can|pil] [--out DIR] [--seed N] [--video]
         one run (run index N of the scenario, default 0); the run JSON is the last line
+        (pil: the image on the emulated Cortex-M4F, its timing under "pil"; docs/pil.md)
     campaign SCENARIO.toml [--runs N] [--workers K] [--executor local|dask://HOST:PORT]
         N runs (indices 0..N-1) in parallel; summary table, then a JSON last line
     push-sweep SCENARIO.toml [--iters N]
@@ -47,7 +48,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", type=Path, help="scenario TOML file")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="override the scenario's duration_s (quick runs)")
-    p.add_argument("--transport", default="inproc", choices=("inproc", "lcm", "can"))
+    p.add_argument("--transport", default="inproc", choices=("inproc", "lcm", "can", "pil"))
     p.add_argument("--out", type=Path, default=None, metavar="DIR")
 
 
@@ -108,6 +109,10 @@ def cmd_run(a: argparse.Namespace) -> int:
     finally:
         tr.close()
     r["transport"] = a.transport
+    if a.transport == "pil":            # the board's timing, once QEMU has exited
+        r["pil"] = tr.report()
+        if a.out is not None:
+            (a.out / "run.json").write_text(json_dumps(r, indent=2) + "\n")
     if a.out is not None:
         r["out_dir"] = str(a.out)
     print(f"{r['scenario']} run {a.seed}: success={r['success']} "

@@ -14,13 +14,18 @@ exchanges frames with the bench, so two runs of a scenario are the same instruct
 instruction. The firmware times itself with SysTick (25 MHz counts) and sends the counts
 each tick in a PIL-only timing frame (ID 0x7E0, layout in pil_main.c); `report()` turns
 them into the run JSON's "pil" object: ISR and MPC times, deadline misses, ISR overruns,
-plus the firmware's own end-of-run summary (stack peak, counters).
+the plan's age in ticks, plus the firmware's own end-of-run summary (stack peak,
+counters). With the QEMU plugin (tools/qemu_plugin, default when built) the same run also
+gives cycles per interrupt and per MPC task in the plugin's Cortex-M4 cycle model; the
+plugin does not change the emulated timing (its counts are identical with and without
+-icount on code without MMIO, and the marked regions have none).
 """
 from __future__ import annotations
 
 import json
 import socket
 import subprocess
+import tempfile
 import threading
 import time
 from dataclasses import dataclass
@@ -36,6 +41,10 @@ from .transport import ControllerSettings
 
 REPO = Path(__file__).resolve().parent.parent
 PIL_ELF = REPO / "build" / "cross" / "pil-an386" / "bc_pil.elf"
+PLUGIN = REPO / "build" / "cross" / "tools" / "libinsn_count.so"
+BUDGETS = REPO / "budgets" / "wcet_budgets.json"
+CPU_HZ = 168_000_000             # the STM32F405's clock: the SPEC's cycle budgets
+PLUGIN_REFILL = 3                # the plugin's default taken-branch refill (cycles)
 QEMU = "qemu-system-arm"
 MACHINE = "mps2-an386"
 ID_TIMING = 0x7E0
@@ -58,6 +67,7 @@ class PilOptions:
     timeout_ms: float = 5000.0          # lock-step wait for one tick's commands
     start_timeout_s: float = 20.0       # QEMU listening, first frames
     qemu: str = QEMU
+    plugin: Path | None = PLUGIN        # cycle model; None (or not built): no cycles
 
 
 def decode_timing(data: bytes) -> tuple[int, int, int, int]:
@@ -66,6 +76,16 @@ def decode_timing(data: bytes) -> tuple[int, int, int, int]:
         raise ValueError(f"timing frame of {len(data)} bytes, not 8")
     return (data[0] << 8 | data[1], data[2] << 16 | data[3] << 8 | data[4], data[5],
             data[6] << 8 | data[7])
+
+
+def read_regions(path: Path) -> dict[str, np.ndarray]:
+    """The plugin's records by region: rows (instructions, cycles, taken branches)."""
+    out: dict[str, list[tuple[int, int, int]]] = {}
+    for line in Path(path).read_text().splitlines():
+        p = line.split()
+        if len(p) == 5:
+            out.setdefault(p[0], []).append((int(p[1]), int(p[3]), int(p[4])))
+    return {k: np.asarray(v, dtype=float) for k, v in out.items()}
 
 
 def _free_port() -> int:
@@ -167,14 +187,22 @@ class PilTransport(CanTransport):
     def _init_run(self) -> None:
         super()._init_run()
         self.timing: list[tuple[int, int, int, int]] = []
-        self.wall_start = time.perf_counter()
+        self.regions: dict[str, np.ndarray] = {}
 
-    def qemu_args(self, port: int) -> list[str]:
-        return [self.pil.qemu, "-M", MACHINE, "-nographic", "-monitor", "none",
-                "-serial", f"tcp:127.0.0.1:{port},server=on,wait=on,nodelay=on",
-                "-icount", f"shift={self.pil.icount_shift},sleep=off",
-                "-semihosting-config", "enable=on,target=native",
-                "-kernel", str(self.pil.elf)]
+    def _plugin(self) -> Path | None:
+        p = self.pil.plugin
+        return Path(p) if p is not None and Path(p).exists() else None
+
+    def qemu_args(self, port: int, regions: Path | None = None) -> list[str]:
+        a = [self.pil.qemu, "-M", MACHINE, "-nographic", "-monitor", "none",
+             "-serial", f"tcp:127.0.0.1:{port},server=on,wait=on,nodelay=on",
+             "-icount", f"shift={self.pil.icount_shift},sleep=off",
+             "-semihosting-config", "enable=on,target=native",
+             "-kernel", str(self.pil.elf)]
+        plugin = self._plugin()
+        if plugin is not None and regions is not None:
+            a += ["-plugin", f"{plugin},elf={self.pil.elf},out={regions}"]
+        return a
 
     # ------------------------------------------------------------ lifecycle
     def _open_link(self, port: int) -> Any:
@@ -188,7 +216,9 @@ class PilTransport(CanTransport):
 
     def _start_fw(self, settings: ControllerSettings) -> None:
         port = _free_port()
-        self.fw = QemuProcess(self.qemu_args(port))
+        self._tmp = tempfile.TemporaryDirectory(prefix="pil-")
+        self._regions_file = Path(self._tmp.name) / "regions.txt"
+        self.fw = QemuProcess(self.qemu_args(port, self._regions_file))
         deadline = time.perf_counter() + self.pil.start_timeout_s
         while True:        # QEMU listens once it has set up the machine
             try:
@@ -220,6 +250,9 @@ class PilTransport(CanTransport):
         if s is not None:
             self.fw_summary = s
         self.fw = None
+        if self._regions_file.exists():
+            self.regions = read_regions(self._regions_file)
+        self._tmp.cleanup()
         try:
             self.bus.shutdown()
         except Exception:  # noqa: BLE001 - the socket may be closed by QEMU already
@@ -245,7 +278,8 @@ class PilTransport(CanTransport):
         us = 1e6 / CLOCK_HZ
         insn_per_count = 1e9 / CLOCK_HZ / 2 ** self.pil.icount_shift
         mpc = t[:, 1][t[:, 1] > 0]
-        flags = t[:, 2].astype(int)
+        flags = t[:, 2].astype(int) & 0xF
+        age = t[:, 2].astype(int) >> 4
         fw = self.fw_summary or {}
         for k in ("transport", "firmware"):
             link.pop(k, None)
@@ -261,7 +295,87 @@ class PilTransport(CanTransport):
             "deadline_misses": int(np.count_nonzero(flags & FLAG_MISS)),
             "isr_overruns": int(np.count_nonzero(flags & FLAG_OVERRUN)),
             "no_input_ticks": int(np.count_nonzero(flags & FLAG_NO_INPUT)),
+            "plan_age_ticks": {str(a): int(np.count_nonzero(age == a))
+                               for a in np.unique(age)},
             "tick_numbers_in_order": bool(np.all(np.diff(t[:, 3]) % 65536 == 1)),
+            "cycles": self.cycle_report(),
             "firmware": fw or None,
             "link": link,
         }
+
+    def cycle_report(self) -> dict[str, Any] | None:
+        """Cycles per interrupt (isr: entry to the commands, the fast step inside) and per
+        MPC task step (task), in the plugin's Cortex-M4 model, with instructions beside
+        them; the SPEC's budgets at 168 MHz (interrupt <= 25 % of the tick, task <= 5 ms)
+        from budgets/wcet_budgets.json ("pil")."""
+        if not self.regions:
+            return None
+        budgets = json.loads(BUDGETS.read_text()).get("pil", {}) if BUDGETS.exists() else {}
+        out: dict[str, Any] = {
+            "model": "Cortex-M4 TRM classes (tools/qemu_plugin/m4_cycles.h), "
+                     f"refill {PLUGIN_REFILL}, no flash wait states",
+            "cpu_hz": CPU_HZ, "budgets": budgets}
+        for name in ("isr", "task", "tick", "mpc"):
+            r = self.regions.get(name)
+            if r is None or not len(r):
+                continue
+            out[name] = {"n": int(len(r)), "insns": percentiles(r[:, 0]),
+                         "cycles": percentiles(r[:, 1]),
+                         "cycles_refill1": percentiles(r[:, 1] - (PLUGIN_REFILL - 1) * r[:, 2])}
+        if "isr" in out:
+            out["isr_max_tick_fraction"] = out["isr"]["cycles"]["max"] / (CPU_HZ * 1e-3)
+        if "task" in out:
+            out["task_max_ms"] = out["task"]["cycles"]["max"] / CPU_HZ * 1e3
+        isr, task = self.regions.get("isr"), self.regions.get("task")
+        if isr is not None and task is not None and len(isr):
+            # What the emulated clock (one instruction per 8 ns) cannot show: MPC steps
+            # whose cycles, with one interrupt's, exceed the 1 ms tick at 168 MHz, i.e.
+            # steps that would miss their deadline on the real chip.
+            tick = CPU_HZ * 1e-3
+            out["task_steps_over_tick_at_cpu_hz"] = int(
+                np.count_nonzero(task[:, 1] + isr[:, 1].max() > tick))
+        return out
+
+
+def summary(run_dirs: list[Path]) -> dict[str, Any]:
+    """One JSON for `make pil`: per run folder (DIR/run.json of `run --transport pil`) its
+    verdict and "pil" object; "ok" when every tick of every run was answered in lock-step
+    with no deadline miss and no ISR overrun."""
+    runs: dict[str, Any] = {}
+    ok = True
+    for d in run_dirs:
+        r = json.loads((Path(d) / "run.json").read_text())
+        p = r.get("pil") or {}
+        link = p.get("link") or {}
+        clean = (p.get("deadline_misses") == 0 and p.get("isr_overruns") == 0
+                 and link.get("lockstep_timeouts") == 0 and p.get("ticks") == r.get("ticks"))
+        ok &= clean
+        runs[Path(d).name] = {k: r.get(k) for k in ("scenario", "run_index", "success",
+                                                   "settle_time_s", "ticks", "wall_s")} | {
+            "lockstep_clean": clean, "pil": p}
+    return {"ok": ok, "runs": runs}
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+    import sys
+    ap = argparse.ArgumentParser(prog="python -m sim_bridge.pil",
+                                 description="summary DIR...: the runs of `make pil` in one JSON")
+    ap.add_argument("command", choices=("summary",))
+    ap.add_argument("dirs", nargs="+", type=Path)
+    a = ap.parse_args(argv)
+    s = summary(a.dirs)
+    for name, r in s["runs"].items():
+        p = r["pil"]
+        cyc = (p.get("cycles") or {})
+        print(f"pil {name}: success={r['success']} ticks={r['ticks']} "
+              f"misses={p.get('deadline_misses')} isr max {p['isr_us']['max']:.1f} us "
+              f"mpc max {p['mpc_us']['max']:.1f} us; cycles isr max "
+              f"{(cyc.get('isr') or {}).get('cycles', {}).get('max')} task max "
+              f"{(cyc.get('task') or {}).get('cycles', {}).get('max')}", file=sys.stderr)
+    print(json.dumps(s, indent=2))
+    return 0 if s["ok"] else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

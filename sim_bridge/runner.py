@@ -35,7 +35,7 @@ from .plant import Plant, PushSpec, Recorder
 from .scenario import Scenario, ScenarioError, parse, read_text
 from .transport import ControllerSettings, StepInput, Transport
 
-TRANSPORTS = ("inproc", "lcm", "can")
+TRANSPORTS = ("inproc", "lcm", "can", "pil")
 HIL_TRANSPORTS = ("lcm", "can")
 
 
@@ -77,6 +77,12 @@ def make_transport(name: str, settings: ControllerSettings | None = None) -> Tra
     if name == "inproc":
         from .inproc import InprocTransport
         return InprocTransport(settings)
+    if name == "pil":                   # the image on the emulated Cortex-M4F (docs/pil.md)
+        from .pil import PilTransport, PilUnavailable
+        try:
+            return PilTransport(settings)
+        except PilUnavailable as e:
+            raise TransportUnavailable(str(e)) from None
     if name in HIL_TRANSPORTS:
         if importlib.util.find_spec("sim_bridge.hil") is None:
             raise TransportUnavailable(

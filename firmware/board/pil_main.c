@@ -24,12 +24,21 @@
  *           (the plan it uses is one tick older than it should be); an ISR overrun: the
  *           SysTick counter wrapped before the ISR's commands were ready.
  *
+ *   plan age: ticks from the snapshot the MPC step solved to the tick that uses its plan
+ *           (1 in the split form when every step makes its deadline).
+ *
  * Timing frame, PIL only (not a robot-bus frame, so not in can/tpm.dbc), ID 0x7E0, DLC 8,
  * big-endian, sent before the command frames of each tick:
- *   byte 0-1 isr counts (uint16)        byte 5   flags: bit 0 deadline miss, bit 1 no
- *   byte 2-4 mpc counts of the step              input (bc_ctrl_no_input), bit 2 ISR overrun
- *            finished since the last     byte 6-7 tick number (uint16, wraps)
- *            frame, 0 if none (uint24, saturated)
+ *   byte 0-1 isr counts (uint16)        byte 5   bits 0-2 flags: 0 deadline miss, 1 no
+ *   byte 2-4 mpc counts of the step              input (bc_ctrl_no_input), 2 ISR overrun;
+ *            finished since the last             bits 4-7 plan age (ticks, 15 = 15 or
+ *            frame, 0 if none (uint24,           more or no plan yet)
+ *            saturated)                  byte 6-7 tick number (uint16, wraps)
+ *
+ * Cycle regions (the QEMU plugin, tools/qemu_plugin): bc_mark_isr_* span the interrupt's
+ * work up to its commands (not the lock-step exchange), bc_mark_task_* one MPC step of
+ * the main loop (an interrupt inside it is counted in it: a response time). The core is
+ * linked with its own markers (BC_WCET_MARKS: tick = the fast step, mpc, est, idqp).
  *
  * SLCAN commands: O (open), S/s (bit rate) are acknowledged with CR; C (close) ends the
  * run: exit-motor-mode frames, then one JSON line of counters over semihosting, exit 0. */
@@ -71,6 +80,19 @@ static volatile uint32_t fw_ticks;            /* ISRs run: firmware time in ms *
 static volatile int stop;                     /* C seen: the run is over */
 static volatile int reset_req;                /* a reference asked to clear the faults */
 static volatile uint32_t mpc_last_counts;     /* finished since the last timing frame */
+static volatile uint32_t req_tick;            /* tick whose snapshot the request is for */
+static volatile uint32_t plan_tick;           /* tick whose snapshot the plan came from */
+static volatile int have_plan;
+
+#define BC_PIL_MARK(name) __attribute__((noipa)) void name(void) { __asm__ volatile(""); }
+void bc_mark_isr_begin(void);
+void bc_mark_isr_end(void);
+void bc_mark_task_begin(void);
+void bc_mark_task_end(void);
+BC_PIL_MARK(bc_mark_isr_begin)
+BC_PIL_MARK(bc_mark_isr_end)
+BC_PIL_MARK(bc_mark_task_begin)
+BC_PIL_MARK(bc_mark_task_end)
 
 static struct {
     uint32_t steps, no_input, mpc_steps, misses, overruns;
@@ -186,6 +208,7 @@ void SysTick_Handler(void) {
     unsigned flags = 0u;
     uint32_t isr, mpc;
     int m, n = 1;
+    bc_mark_isr_begin();
     (void)BC_SYST_CSR;                      /* read clears COUNTFLAG */
     if (mpc_req != mpc_done) { st.misses++; flags |= PIL_FLAG_MISS; }
     if (set_ready) {
@@ -201,7 +224,10 @@ void SysTick_Handler(void) {
         bc_ctrl_fast_step(&ctrl, &in, &out);
         st.steps++;
         if (out.mode == BC_MODE_BALANCE
-            && st.steps % (uint32_t)cfg.mpc_period_ticks == 0u) mpc_req = mpc_req + 1u;
+            && st.steps % (uint32_t)cfg.mpc_period_ticks == 0u) {
+            req_tick = fw_ticks;
+            mpc_req = mpc_req + 1u;
+        }
     } else {
         bc_ctrl_no_input(&ctrl, fw_ticks * 1000u, &out);
         st.no_input++;
@@ -224,6 +250,11 @@ void SysTick_Handler(void) {
     }
     isr = PIL_TICK_COUNTS - 1u - BC_SYST_CVR;
     if (BC_SYST_CSR & BC_SYST_CSR_COUNTFLAG) { st.overruns++; flags |= PIL_FLAG_OVERRUN; }
+    bc_mark_isr_end();
+    {
+        uint32_t age = have_plan ? fw_ticks - plan_tick : 15u;
+        flags |= (age > 15u ? 15u : age) << 4;
+    }
     /* Lock-step exchange with the firmware clock stopped (see the top of the file). */
     BC_SYST_CSR = BC_SYST_CSR_CLKSOURCE | BC_SYST_CSR_TICKINT;
     fw_ticks = fw_ticks + 1u;
@@ -300,7 +331,7 @@ int main(void) {
     BC_SYST_CVR = 0u;
     BC_SYST_CSR = BC_SYST_CSR_CLKSOURCE | BC_SYST_CSR_TICKINT | BC_SYST_CSR_ENABLE;
     for (;;) {
-        uint32_t req, t0, d;
+        uint32_t req, tick, t0, d;
         __asm__ volatile("cpsid i" ::: "memory");
         if (stop) break;
         if (reset_req) {               /* bc_ctrl_reset: interrupt masked, MPC idle */
@@ -308,6 +339,7 @@ int main(void) {
             reset_req = 0;
         }
         req = mpc_req;
+        tick = req_tick;
         if (req == started) {
             __asm__ volatile("wfi" ::: "memory");   /* wakes on the pending SysTick */
             __asm__ volatile("cpsie i" ::: "memory");
@@ -316,8 +348,13 @@ int main(void) {
         __asm__ volatile("cpsie i" ::: "memory");
         started = req;
         t0 = fw_now();
+        bc_mark_task_begin();
         bc_ctrl_mpc_step(&ctrl);
+        bc_mark_task_end();
         d = fw_now() - t0;
+        plan_tick = tick;      /* published inside the step: an interrupt in between sees
+                                  an age one tick too old, never too young */
+        have_plan = 1;
         mpc_done = req;
         st.mpc_steps++;
         if (d > st.mpc_max) st.mpc_max = d;

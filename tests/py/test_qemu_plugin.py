@@ -58,3 +58,53 @@ def test_plugin_repeatable_and_sensible(built: None) -> None:
     # est does work(5 + k): the same number of extra instructions per extra iteration.
     steps = {by[("est", k + 1)] - by[("est", k)] for k in range(REPS - 1)}
     assert len(steps) == 1 and 3 <= steps.pop() <= 12
+
+
+# ---------------------------------------------------------------- cycle model
+KERNELS = ROOT / "build" / "cross" / "m4f-f32" / "cycle_kernels.elf"
+
+
+def kernel_cycles(p: int, w: int) -> dict[str, int]:
+    """Cycles of each kernel of tools/qemu_plugin/cycle_kernels.c, summed by hand from the
+    Cortex-M4 TRM's table as m4_cycles.h states it: P = taken-branch refill, W = flash wait
+    states (on each taken branch and each literal load)."""
+    br = 1 + p + w                      # a taken branch (B, BL, BX, BNE taken)
+    return {
+        "empty": 2 * br,                # the frame: begin marker's bx lr + bl to the end
+        "alu": 64,                      # 64 x ADDS
+        "ldr": 2 + 31,                  # 32 neighbouring LDRs pipeline: N + 1
+        "ldr_alu": 32 * (2 + 1),        # an ADDS between: each LDR 2
+        "ldm": 4 * (2 * (1 + 8)),       # PUSH.W / POP.W of 8 registers: 1 + N
+        "loop": 1 + 16 + 15 * br + 1,   # MOVS; 16 SUBS; BNE taken 15 times, then not
+        "call": 4 * 2 * br,             # BL + BX LR
+        "mul": 8 * (1 + 1),             # MULS + MLA
+        "div": 4 * 12,                  # SDIV at its bound
+        "vadd": 16 * 1, "vmla": 16 * 3, "vfma": 8 * 3, "vdiv": 8 * 14, "vsqrt": 8 * 14,
+        "vldr": 8 * 2,
+        "vpush": 2 * 2 * (1 + 8),       # VPUSH / VPOP of 8 words
+        "literal": (2 + 7) + 8 * w,     # 8 pipelined literal loads, each from flash
+    }
+
+
+@pytest.mark.parametrize("p,w", [(3, 0), (1, 0), (2, 5)])
+def test_cycle_model_on_kernels(built: None, p: int, w: int) -> None:
+    """Every kernel's region cycles, less the empty frame, equal the hand sum, both runs
+    (fresh translation and cached blocks); instructions are still counted exactly."""
+    res = qemu_insn.run_plugin(KERNELS, MACHINE, PLUGIN, timeout=60,
+                               plugin_args=f",refill={p},ws={w}")
+    assert res.exit_code == 0, res.stderr
+    want = kernel_cycles(p, w)
+    got: dict[str, list[int]] = {}
+    for r in res.records:
+        got.setdefault(r.region, []).append(r.cycles)
+    assert sorted(got) == sorted(want) and all(len(v) == 2 for v in got.values()), got
+    frame = got["empty"][0]
+    assert got["empty"] == [want["empty"]] * 2
+    for k, n in want.items():
+        if k != "empty":
+            assert [c - frame for c in got[k]] == [n, n], (k, got[k], n)
+    by = {(r.region, r.seq): r.insns for r in res.records}
+    assert by[("alu", 0)] - by[("empty", 0)] == 64 and by[("ldr", 1)] - by[("empty", 1)] == 32
+    taken = {r.region: r.taken for r in res.records if r.seq == 0}
+    assert taken["empty"] == 2 and taken["loop"] - 2 == 15 and taken["call"] - 2 == 8, taken
+    assert taken["alu"] == taken["vdiv"] == 2, taken

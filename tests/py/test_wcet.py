@@ -111,3 +111,16 @@ def test_rounding_envelope_excess() -> None:
     assert wcet._excess(ticks({18: 0.05}), host, env, labels)["max_nm"] <= 0.0
     # double: no envelope, the plain difference
     assert abs(wcet._excess(ticks({3: 1e-5}), host, None, labels)["max_nm"] - 1e-5) < 1e-15
+
+
+def test_cycles_beside_instructions(report: dict) -> None:
+    """The M4F target has the plugin's cycle model beside every instruction figure: at
+    least one cycle per instruction, the refill-1 figure below the refill-3 one, the
+    static bound above the measured max; the M7 has none (no model for a dual-issue core)."""
+    t = report["targets"]["m4f-f32"]
+    for r in ("tick", "mpc", "idqp", "est"):
+        assert t[f"{r}_max_cycles"] >= t[f"{r}_max_insns"], r
+    assert t["tick_max_insns"] < t["tick_max_cycles_refill1"] <= t["tick_max_cycles"]
+    assert t["static_bound_cycles"] >= t["tick_max_cycles"]
+    assert t["cycle_model"]["refill"] == 3
+    assert "tick_max_cycles" not in report["targets"]["m7-f64"]

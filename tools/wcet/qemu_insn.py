@@ -39,6 +39,8 @@ class RegionRecord:
     region: str
     insns: int
     seq: int   # instance index of this region, from 0
+    cycles: int | None = None   # Cortex-M4 cycle model (plugin only; m4_cycles.h)
+    taken: int | None = None    # taken branches: cycles at refill P' = cycles + (P' - P) taken
 
 
 @dataclass(frozen=True)
@@ -69,12 +71,14 @@ def marker_addresses(elf: Path) -> dict[str, tuple[int, int]]:
 
 
 def parse_records(text: str) -> list[RegionRecord]:
-    """Parses the plugin's output file: lines "<region> <insns> <seq>"."""
+    """Parses the plugin's output file: lines "<region> <insns> <seq> <cycles> <taken>"
+    (the last two absent from older plugin builds)."""
     recs = []
     for line in text.splitlines():
         parts = line.split()
-        if len(parts) == 3 and not line.startswith("#"):
-            recs.append(RegionRecord(parts[0], int(parts[1]), int(parts[2])))
+        if 3 <= len(parts) <= 5 and not line.startswith("#"):
+            nums = [int(x) for x in parts[1:]] + [None] * (5 - len(parts))
+            recs.append(RegionRecord(parts[0], *nums))
     return recs
 
 
@@ -83,11 +87,14 @@ def _qemu(machine: str, elf: Path, extra: list[str], timeout: float) -> subproce
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
 
 
-def run_plugin(elf: Path, machine: str, plugin: Path, timeout: float = 600.0) -> RunResult:
-    """Runs the image with the instruction-count plugin and returns its region records."""
+def run_plugin(elf: Path, machine: str, plugin: Path, timeout: float = 600.0,
+               plugin_args: str = "", extra: list[str] | None = None) -> RunResult:
+    """Runs the image with the instruction-count plugin and returns its region records.
+    plugin_args: more plugin options (",refill=2,ws=5"); extra: more QEMU arguments."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "regions.txt"
-        p = _qemu(machine, elf, ["-plugin", f"{plugin},elf={elf},out={out}"], timeout)
+        p = _qemu(machine, elf, ["-plugin", f"{plugin},elf={elf},out={out}{plugin_args}",
+                                 *(extra or [])], timeout)
         text = out.read_text() if out.exists() else ""
     return RunResult(parse_records(text), p.returncode, p.stdout, p.stderr)
 

@@ -24,7 +24,11 @@ reports:
   flash, it is counted anyway); .text: the text of the production core objects
   (firmware/core; `size` text, i.e. code and read-only data), and separately the library
   functions they call;
-* agreement: the image's torques against the host double torques of the corpus.
+* agreement: the image's torques against the host double torques of the corpus;
+* cycles (the M4F target): the same region figures and static bound in the plugin's
+  Cortex-M4 cycle model (tools/qemu_plugin/m4_cycles.h, TRM instruction classes, taken
+  branches at the TRM's worst refill P = 3, no flash wait states), and the tick max at
+  refill 1 beside it, the model's optimistic end. The M7 dual-issues: no model for it.
 
 Budgets come from budgets/wcet_budgets.json ("<field>": limit, checked as value <= limit).
 Writes report.json and prints a table; exits 1 when a budget is broken (unless --no-enforce).
@@ -50,6 +54,7 @@ import qemu_insn  # noqa: E402
 SIZE = "arm-none-eabi-size"
 NM = "arm-none-eabi-nm"
 REGIONS = ("tick", "est", "mpc", "idqp")
+PLUGIN_REFILL = 3   # the plugin's default taken-branch refill P (cycles)
 ENTRY = "bc_ctrl_step"
 _SU_RE = re.compile(r"(\d+) bytes \(([a-z,]+)\)")
 
@@ -73,6 +78,8 @@ class TickOut:
     stack: int
     tau: list[float]
     calls: list[dict[str, int]] = field(default_factory=list)   # probes 0..cap-1, real
+    cycles: list[dict[str, int]] = field(default_factory=list)  # the same, M4 cycle model
+    cycles_p1: list[dict[str, int]] = field(default_factory=list)  # the same at refill 1
 
 
 def parse_target(spec: str) -> Target:
@@ -103,18 +110,28 @@ def group_calls(records: list[qemu_insn.RegionRecord], ticks: list[TickOut]) -> 
     """Splits the plugin records into bc_ctrl_step calls (each ends with its tick record)
     and hands them to the ticks: the probes first, then the real step."""
     calls: list[dict[str, int]] = []
+    cycles: list[dict[str, int]] = []
+    cycles_p1: list[dict[str, int]] = []
     cur: dict[str, int] = {}
+    cyc: dict[str, int] = {}
+    cyc1: dict[str, int] = {}
     for r in records:
         cur[r.region] = r.insns
+        cyc[r.region] = r.cycles or 0
+        cyc1[r.region] = (r.cycles or 0) - (PLUGIN_REFILL - 1) * (r.taken or 0)
         if r.region == "tick":
             calls.append(cur)
-            cur = {}
+            cycles.append(cyc)
+            cycles_p1.append(cyc1)
+            cur, cyc, cyc1 = {}, {}, {}
     need = sum(t.probes + 1 for t in ticks)
     if len(calls) != need or cur:
         raise RuntimeError(f"{len(calls)} tick records for {need} bc_ctrl_step calls")
     i = 0
     for t in ticks:
         t.calls = calls[i:i + t.probes + 1]
+        t.cycles = cycles[i:i + t.probes + 1]
+        t.cycles_p1 = cycles_p1[i:i + t.probes + 1]
         i += t.probes + 1
 
 
@@ -127,26 +144,34 @@ def stats(values: np.ndarray, labels: list[dict], idx: np.ndarray) -> dict:
                 worst=labels[int(idx[k])] | dict(tick=int(idx[k])))
 
 
-def region_report(ticks: list[TickOut], labels: list[dict]) -> dict:
+def _calls(t: TickOut, unit: str) -> list[dict[str, int]]:
+    """A tick's per-call region counts in `unit`: "insns", "cycles" (M4 model, refill
+    PLUGIN_REFILL) or "cycles_p1" (the same at refill 1)."""
+    return {"insns": t.calls, "cycles": t.cycles, "cycles_p1": t.cycles_p1}[unit]
+
+
+def region_report(ticks: list[TickOut], labels: list[dict], unit: str = "insns") -> dict:
     out = {}
     for r in REGIONS:
         idx = np.array([i for i, t in enumerate(ticks) if r in t.calls[-1]], dtype=int)
-        vals = np.array([ticks[i].calls[-1][r] for i in idx], dtype=float)
+        vals = np.array([_calls(ticks[i], unit)[-1][r] for i in idx], dtype=float)
         out[r] = stats(vals, labels, idx)
     return out
 
 
-def iteration_bound(ticks: list[TickOut], labels: list[dict], cap: int) -> dict:
-    """Static bound from the probes (see the module docstring)."""
+def iteration_bound(ticks: list[TickOut], labels: list[dict], cap: int,
+                    unit: str = "insns") -> dict:
+    """Static bound from the probes (see the module docstring), in `unit`."""
     it_max, it_where, rest_max, rest_where = 0, None, 0, None
     it_costs = []
     for i, t in enumerate(ticks):
-        real = t.calls[-1]
+        calls = _calls(t, unit)
+        real = calls[-1]
         if "mpc" not in real:
             continue
         rest = real["tick"] - real.get("mpc", 0)
-        if t.probes == cap and all("mpc" in c for c in t.calls):
-            m = [c["mpc"] for c in t.calls]          # M_0 .. M_cap
+        if t.probes == cap and all("mpc" in c for c in calls):
+            m = [c["mpc"] for c in calls]            # M_0 .. M_cap
             rest = real["tick"] - (m[-1] - m[0])
             for k in range(1, cap + 1):
                 d = m[k] - m[k - 1]
@@ -157,16 +182,17 @@ def iteration_bound(ticks: list[TickOut], labels: list[dict], cap: int) -> dict:
             rest_max, rest_where = rest, labels[i] | dict(tick=i)
     # Cross-check: mpc count against iterations taken, least squares.
     xs = np.array([t.iters for t in ticks if "mpc" in t.calls[-1]], dtype=float)
-    ys = np.array([t.calls[-1]["mpc"] for t in ticks if "mpc" in t.calls[-1]], dtype=float)
+    ys = np.array([_calls(t, unit)[-1]["mpc"] for t in ticks if "mpc" in t.calls[-1]],
+                  dtype=float)
     fit = None
     if len(xs) > 2 and np.ptp(xs) > 0:
         b, a = np.polyfit(xs, ys, 1)
-        fit = dict(insns_per_iter=round(float(b), 1), intercept=round(float(a), 1))
+        fit = {f"{unit}_per_iter": round(float(b), 1), "intercept": round(float(a), 1)}
     nz = [c for c in it_costs if c > 0]
-    return dict(cap=cap, iter_max_insns=int(it_max), iter_max_at=it_where,
-                iter_mean_insns=round(float(np.mean(nz)), 1) if nz else 0.0,
-                rest_max_insns=int(rest_max), rest_max_at=rest_where,
-                static_bound_insns=int(rest_max + cap * it_max), regression=fit)
+    return {"cap": cap, f"iter_max_{unit}": int(it_max), "iter_max_at": it_where,
+            f"iter_mean_{unit}": round(float(np.mean(nz)), 1) if nz else 0.0,
+            f"rest_max_{unit}": int(rest_max), "rest_max_at": rest_where,
+            f"static_bound_{unit}": int(rest_max + cap * it_max), "regression": fit}
 
 
 def static_stack(obj_dir: Path, entry: str = ENTRY) -> dict:
@@ -338,7 +364,23 @@ def run_target(t: Target, plugin: Path, corpus: dict, timeout: float,
     ag = agreement(ticks, corpus, summ["real_bytes"])
     balance = [x for x in ticks if x.mode == 2]
     measured = summ["stack_peak"]
-    return dict(
+    cyc = {}
+    if t.name.startswith("m4f"):
+        # The plugin's cycle model is the Cortex-M4's (m4_cycles.h): reported for the M4F
+        # target only (the M7 dual-issues and has other FPU timings).
+        reg_c = region_report(ticks, labels, "cycles")
+        bound_c = iteration_bound(ticks, labels, summ["cap"], "cycles")
+        cyc = dict(tick_max_cycles=reg_c["tick"]["max"], tick_p99_cycles=reg_c["tick"]["p99"],
+                   mpc_max_cycles=reg_c["mpc"].get("max", 0),
+                   idqp_max_cycles=reg_c["idqp"].get("max", 0),
+                   est_max_cycles=reg_c["est"].get("max", 0),
+                   static_bound_cycles=bound_c["static_bound_cycles"],
+                   tick_max_cycles_refill1=region_report(ticks, labels,
+                                                         "cycles_p1")["tick"]["max"],
+                   cycle_model=dict(model="Cortex-M4 TRM classes (tools/qemu_plugin/m4_cycles.h)",
+                                    refill=PLUGIN_REFILL, flash_wait_states=0),
+                   regions_cycles=reg_c, bound_cycles=bound_c)
+    return cyc | dict(
         machine=t.machine, real_bytes=summ["real_bytes"], ticks=len(ticks),
         tick_max_insns=reg["tick"]["max"], tick_p99_insns=reg["tick"]["p99"],
         mpc_max_insns=reg["mpc"].get("max", 0), idqp_max_insns=reg["idqp"].get("max", 0),
@@ -378,9 +420,14 @@ def check_budgets(report: dict, budgets: dict) -> list[str]:
     return broken
 
 
-ROWS = [("tick_max_insns", "tick max (insns)"), ("tick_p99_insns", "tick p99 (insns)"),
-        ("static_bound_insns", "static bound (insns)"), ("mpc_max_insns", "mpc max (insns)"),
-        ("idqp_max_insns", "idqp max (insns)"), ("est_max_insns", "est max (insns)"),
+ROWS = [("tick_max_insns", "tick max (insns)"), ("tick_max_cycles", "tick max (cycles)"),
+        ("tick_p99_insns", "tick p99 (insns)"), ("tick_p99_cycles", "tick p99 (cycles)"),
+        ("static_bound_insns", "static bound (insns)"),
+        ("static_bound_cycles", "static bound (cycles)"),
+        ("tick_max_cycles_refill1", "  tick max, refill 1"),
+        ("mpc_max_insns", "mpc max (insns)"), ("mpc_max_cycles", "mpc max (cycles)"),
+        ("idqp_max_insns", "idqp max (insns)"), ("idqp_max_cycles", "idqp max (cycles)"),
+        ("est_max_insns", "est max (insns)"), ("est_max_cycles", "est max (cycles)"),
         ("stack_bytes", "stack (B)"), ("stack_static_bytes", "  static .su/.ci (B)"),
         ("stack_measured_bytes", "  painted (B)"), ("ram_bytes", "RAM (B)"),
         ("text_bytes", ".text core (B)"), ("lib_text_bytes", ".text libm/libc (B)"),
@@ -398,7 +445,7 @@ def table(report: dict, budgets: dict) -> str:
         for n in names:
             v = report["targets"][n].get(key)
             lim = budgets["targets"].get(n, {}).get(key)
-            s = f"{v:.3g}" if isinstance(v, float) else str(v)
+            s = "-" if v is None else f"{v:.3g}" if isinstance(v, float) else str(v)
             if lim is not None:
                 s += f" {'<=' if v is not None and v <= lim else '>!'} {lim:g}"
             cells.append(f"{s:>22}")
