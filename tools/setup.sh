@@ -11,7 +11,7 @@ APT_PKGS="build-essential pkg-config clang libclang-rt-14-dev libfuzzer-14-dev \
  gcc-arm-none-eabi binutils-arm-none-eabi libnewlib-arm-none-eabi picolibc-arm-none-eabi \
  qemu-system-arm qemu-system-x86 busybox-static can-utils iproute2 \
  libmujoco-dev liblcm-dev liblcm-bin libglib2.0-dev \
- ffmpeg libosmesa6 libegl1 libgl1 libglx-mesa0 cpio kmod"
+ ffmpeg libosmesa6 libegl1 libgl1 libglx-mesa0 cpio kmod libstdc++-arm-none-eabi-newlib"
 
 need_apt=0
 for p in $APT_PKGS; do
@@ -31,6 +31,10 @@ if [ ! -f "$stamp" ]; then
   [ -x .venv/bin/python ] || "$PY" -m venv .venv
   .venv/bin/python -m pip install -q --upgrade pip
   .venv/bin/python -m pip install -q -e ".[dev]"
+  # TinyMPC's code generator (embedded peers, tools/peers). Installed apart, without its
+  # dependencies: it pins scipy < 1.12 on Python < 3.13, which conflicts with our pin, and
+  # its code generator needs only numpy. Built from its source distribution (C++, ~2 min).
+  .venv/bin/python -m pip install -q --no-deps tinympc==0.0.8
   rm -f .venv/.stamp-*
   touch "$stamp"
 fi
