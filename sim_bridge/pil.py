@@ -16,9 +16,10 @@ each tick in a PIL-only timing frame (ID 0x7E0, layout in pil_main.c); `report()
 them into the run JSON's "pil" object: ISR and MPC times, deadline misses, ISR overruns,
 the plan's age in ticks, plus the firmware's own end-of-run summary (stack peak,
 counters). With the QEMU plugin (tools/qemu_plugin, default when built) the same run also
-gives cycles per interrupt and per MPC task in the plugin's Cortex-M4 cycle model; the
-plugin does not change the emulated timing (its counts are identical with and without
--icount on code without MMIO, and the marked regions have none).
+gives cycles per interrupt and per MPC task in the plugin's Cortex-M4 cycle model, the
+lock-step exchange taken out (the firmware's "hold" region); the plugin does not change
+the emulated timing (its counts are identical with and without -icount on code without
+MMIO, and the measured regions have none).
 """
 from __future__ import annotations
 
@@ -37,6 +38,7 @@ import numpy as np
 from .hil.can_transport import DBC, ID_REF, ID_STATUS, CanTransport
 from .hil.clock import percentiles
 from .hil.options import HilOptions
+from .hil.proc import die_with_parent
 from .transport import ControllerSettings
 
 REPO = Path(__file__).resolve().parent.parent
@@ -111,8 +113,10 @@ class QemuProcess:
 
     def __init__(self, args: list[str]):
         self.args = args
+        # die_with_parent: a QEMU whose bench died would wait on the link for ever.
         self.proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, text=True)
+                                     stderr=subprocess.STDOUT, text=True,
+                                     preexec_fn=die_with_parent)
         self.out: list[str] = []
         self._t = threading.Thread(target=self._read, daemon=True)
         self._t.start()
@@ -331,9 +335,12 @@ class PilTransport(CanTransport):
             # What the emulated clock (one instruction per 8 ns) cannot show: MPC steps
             # whose cycles, with one interrupt's, exceed the 1 ms tick at 168 MHz, i.e.
             # steps that would miss their deadline on the real chip.
+            # The count moves with the refill: the steps of a warm solve sit near the line.
             tick = CPU_HZ * 1e-3
-            out["task_steps_over_tick_at_cpu_hz"] = int(
-                np.count_nonzero(task[:, 1] + isr[:, 1].max() > tick))
+            for key, refill in (("task_steps_over_tick_at_cpu_hz", PLUGIN_REFILL),
+                                ("task_steps_over_tick_at_cpu_hz_refill1", 1)):
+                cyc = lambda r: r[:, 1] - (PLUGIN_REFILL - refill) * r[:, 2]  # noqa: E731
+                out[key] = int(np.count_nonzero(cyc(task) + cyc(isr).max() > tick))
         return out
 
 

@@ -37,8 +37,10 @@
  *
  * Cycle regions (the QEMU plugin, tools/qemu_plugin): bc_mark_isr_* span the interrupt's
  * work up to its commands (not the lock-step exchange), bc_mark_task_* one MPC step of
- * the main loop (an interrupt inside it is counted in it: a response time). The core is
- * linked with its own markers (BC_WCET_MARKS: tick = the fast step, mpc, est, idqp).
+ * the main loop (an interrupt inside it is counted in it: a response time), and
+ * bc_mark_hold_* the exchange, which the plugin takes out of every region around it (the
+ * firmware's clock is stopped there). The core is linked with its own markers
+ * (BC_WCET_MARKS: tick = the fast step, mpc, est, idqp).
  *
  * SLCAN commands: O (open), S/s (bit rate) are acknowledged with CR; C (close) ends the
  * run: exit-motor-mode frames, then one JSON line of counters over semihosting, exit 0. */
@@ -93,6 +95,10 @@ BC_PIL_MARK(bc_mark_isr_begin)
 BC_PIL_MARK(bc_mark_isr_end)
 BC_PIL_MARK(bc_mark_task_begin)
 BC_PIL_MARK(bc_mark_task_end)
+void bc_mark_hold_begin(void);
+void bc_mark_hold_end(void);
+BC_PIL_MARK(bc_mark_hold_begin)
+BC_PIL_MARK(bc_mark_hold_end)
 
 static struct {
     uint32_t steps, no_input, mpc_steps, misses, overruns;
@@ -263,8 +269,10 @@ void SysTick_Handler(void) {
     mpc_last_counts = 0u;
     pack_timing(isr, mpc, flags, &fr[0]);
     tick_no++;
+    bc_mark_hold_begin();
     for (m = 0; m < n; m++) send_frame(&fr[m]);
     receive_set();
+    bc_mark_hold_end();
     if (!stop) BC_SYST_CSR = BC_SYST_CSR_CLKSOURCE | BC_SYST_CSR_TICKINT | BC_SYST_CSR_ENABLE;
 }
 

@@ -83,6 +83,8 @@ def kernel_cycles(p: int, w: int) -> dict[str, int]:
         "vldr": 8 * 2,
         "vpush": 2 * 2 * (1 + 8),       # VPUSH / VPOP of 8 words
         "literal": (2 + 7) + 8 * w,     # 8 pipelined literal loads, each from flash
+        "hold": 64,                     # 64 x ADDS in a hold region, inside "outer":
+        "outer": 32 + 2 * br,           # 2 x 16 ADDS, the hold's call and return; not its 64
     }
 
 

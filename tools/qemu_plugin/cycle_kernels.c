@@ -3,7 +3,8 @@
  * kernel is plain assembly between the markers bc_mark_<k>_begin / _end (each a lone
  * `bx lr`), so a region is: the begin marker's return (1 + P), the kernel, the call of
  * the end marker (1 + P); `empty` measures that frame, which the test subtracts. Every
- * kernel runs twice (the second run executes blocks already translated). No libc. */
+ * kernel runs twice (the second run executes blocks already translated). `outer` holds
+ * a `hold` region, which the plugin takes out of it. No libc. */
 
 #define BC_KERNEL_MARKS(k) \
     ".thumb_func\n .global bc_mark_" #k "_begin\n .type bc_mark_" #k "_begin, %function\n" \
@@ -39,17 +40,21 @@ __asm__(
     BC_KERNEL(vldr, "", ".rept 8\n vldr s4, [sp]\n .endr")
     BC_KERNEL(vpush, "", ".rept 2\n vpush {s16-s23}\n vpop {s16-s23}\n .endr")
     BC_KERNEL(literal, "", ".rept 8\n ldr r0, =0x12345678\n .endr")
+    BC_KERNEL_MARKS(hold)
+    BC_KERNEL(outer, "", ".rept 16\n adds r0, r0, #1\n .endr\n bl bc_mark_hold_begin\n"
+              ".rept 64\n adds r0, r0, #1\n .endr\n bl bc_mark_hold_end\n"
+              ".rept 16\n adds r0, r0, #1\n .endr")
     ".thumb_func\n .type k_leaf, %function\n k_leaf: bx lr\n"
 );
 
 void k_empty(void), k_alu(void), k_ldr(void), k_ldr_alu(void), k_ldm(void), k_loop(void),
     k_call(void), k_mul(void), k_div(void), k_vadd(void), k_vmla(void), k_vfma(void),
-    k_vdiv(void), k_vsqrt(void), k_vldr(void), k_vpush(void), k_literal(void);
+    k_vdiv(void), k_vsqrt(void), k_vldr(void), k_vpush(void), k_literal(void), k_outer(void);
 
 int main(void) {
     static void (*const kernels[])(void) = {
         k_empty, k_alu, k_ldr, k_ldr_alu, k_ldm, k_loop, k_call, k_mul, k_div, k_vadd,
-        k_vmla, k_vfma, k_vdiv, k_vsqrt, k_vldr, k_vpush, k_literal };
+        k_vmla, k_vfma, k_vdiv, k_vsqrt, k_vldr, k_vpush, k_literal, k_outer };
     unsigned i, rep;
     for (rep = 0; rep < 2; rep++)
         for (i = 0; i < sizeof kernels / sizeof kernels[0]; i++) kernels[i]();

@@ -7,7 +7,9 @@
  * region r. The count of one region instance is the number of instructions executed
  * from the first instruction of bc_mark_<r>_begin (included) to the first instruction
  * of bc_mark_<r>_end (excluded), so it covers the begin marker's return, the measured
- * code and the call of the end marker. Regions may nest; the same region may not.
+ * code and the call of the end marker. Regions may nest; the same region may not. A
+ * region named "hold" is time the device does not spend (the PIL's lock-step exchange,
+ * with the firmware's clock stopped): every region open around it is counted without it.
  * Output: one line per region instance,
  *   "<region> <instructions> <seq> <cycles> <taken branches>"
  * where seq counts the instances of that region from 0 and cycles are the Cortex-M4
@@ -170,6 +172,7 @@ static int load_marks(const char *path) {
 static void on_mark(unsigned int vcpu, void *udata) {
     const mark_t *m = udata;
     region_t *r = &regions[m->region];
+    int i;
     (void)vcpu;
     if (!m->is_end) {
         r->start = insn_counter;
@@ -177,12 +180,23 @@ static void on_mark(unsigned int vcpu, void *udata) {
         r->start_taken = taken_counter;
         r->open = 1;
     } else if (r->open) {
-        fprintf(out, "%s %" PRIu64 " %" PRIu64 " %" PRIu64 " %" PRIu64 "\n", r->name,
-                insn_counter - r->start, r->seq, cycle_counter - r->start_cyc,
-                taken_counter - r->start_taken);
+        uint64_t di = insn_counter - r->start, dc = cycle_counter - r->start_cyc,
+                 dt = taken_counter - r->start_taken;
+        fprintf(out, "%s %" PRIu64 " %" PRIu64 " %" PRIu64 " %" PRIu64 "\n", r->name, di,
+                r->seq, dc, dt);
         r->seq++;
         r->open = 0;
         n_records++;
+        if (strcmp(r->name, "hold") == 0) {
+            /* Not the device's time: the regions open around it start later by as much. */
+            for (i = 0; i < n_regions; i++) {
+                if (regions[i].open) {
+                    regions[i].start += di;
+                    regions[i].start_cyc += dc;
+                    regions[i].start_taken += dt;
+                }
+            }
+        }
     } else {
         n_unmatched++;
     }
