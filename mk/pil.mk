@@ -33,16 +33,18 @@ pil-image: $(PIL_ELF) $(QEMU_PLUGIN)
 # example an older commit's firmware/core, to see the race the test is there for).
 PREEMPT_CORE ?= $(CORE_DIR)
 PREEMPT_SRCS  = $(wildcard $(PREEMPT_CORE)/*.c)
-$(BUILD)/preempt/%/preempt_mpc: tests/preempt/preempt_mpc.c $(PREEMPT_SRCS) \
+# Another core builds apart (its files may be older than this tree's binaries).
+PREEMPT_OUT  := $(BUILD)/preempt$(if $(filter $(CORE_DIR),$(PREEMPT_CORE)),,/$(subst /,_,$(PREEMPT_CORE)))
+$(PREEMPT_OUT)/%/preempt_mpc: tests/preempt/preempt_mpc.c $(PREEMPT_SRCS) \
     $(wildcard $(PREEMPT_CORE)/*.h)
 	@mkdir -p $(@D)
 	$(CC) -std=c99 -O2 -Wall -Wextra -Werror $(PREC_$*) $(BC_DEFS) -I$(PREEMPT_CORE) \
 	  $< $(PREEMPT_SRCS) -o $@ -lm
 
 .PHONY: test-preempt
-test-preempt: $(BUILD)/preempt/float/preempt_mpc $(BUILD)/preempt/double/preempt_mpc
+test-preempt: $(PREEMPT_OUT)/float/preempt_mpc $(PREEMPT_OUT)/double/preempt_mpc
 	@for p in float double; do \
-	  $(BUILD)/preempt/$$p/preempt_mpc; rc=$$?; \
+	  $(PREEMPT_OUT)/$$p/preempt_mpc; rc=$$?; \
 	  if [ $$rc -eq 77 ]; then echo "test-preempt: skipped ($$p)"; \
 	  elif [ $$rc -ne 0 ]; then echo "test-preempt: FAILED ($$p)" >&2; exit 1; fi; done
 	@echo "test-preempt: passed"
