@@ -74,7 +74,7 @@ static int set_ready;                   /* a complete set waits for the next tic
 static real_t in_q[BC_NQ], in_qd[BC_NQ];
 static real_t h_ref = BC_R(0.9), th_ref = BC_R(1.5707963267948966);
 static int enable, have_ref;
-static uint16_t ref_seq, status_seq, tick_no;
+static uint16_t ref_seq, status_seq;
 
 /* ISR <-> main loop (single core: aligned words, written by one side each). */
 static volatile uint32_t mpc_req, mpc_done;   /* ISR counts requests, main the finished */
@@ -197,7 +197,8 @@ static void receive_set(void) {
     }
 }
 
-static void pack_timing(uint32_t isr, uint32_t mpc, unsigned flags, bc_can_frame_t *f) {
+static void pack_timing(uint32_t isr, uint32_t mpc, unsigned flags, uint32_t tick,
+                        bc_can_frame_t *f) {
     if (isr > 0xFFFFu) isr = 0xFFFFu;
     if (mpc > 0xFFFFFFu) mpc = 0xFFFFFFu;
     f->id = PIL_ID_TIMING;
@@ -206,7 +207,7 @@ static void pack_timing(uint32_t isr, uint32_t mpc, unsigned flags, bc_can_frame
     f->data[2] = (uint8_t)(mpc >> 16); f->data[3] = (uint8_t)(mpc >> 8);
     f->data[4] = (uint8_t)mpc;
     f->data[5] = (uint8_t)flags;
-    f->data[6] = (uint8_t)(tick_no >> 8); f->data[7] = (uint8_t)tick_no;
+    f->data[6] = (uint8_t)(tick >> 8); f->data[7] = (uint8_t)tick;
 }
 
 void SysTick_Handler(void) {
@@ -263,12 +264,11 @@ void SysTick_Handler(void) {
     }
     /* Lock-step exchange with the firmware clock stopped (see the top of the file). */
     BC_SYST_CSR = BC_SYST_CSR_CLKSOURCE | BC_SYST_CSR_TICKINT;
-    fw_ticks = fw_ticks + 1u;
     if (isr > st.isr_max) st.isr_max = isr;
     mpc = mpc_last_counts;
     mpc_last_counts = 0u;
-    pack_timing(isr, mpc, flags, &fr[0]);
-    tick_no++;
+    pack_timing(isr, mpc, flags, fw_ticks, &fr[0]);
+    fw_ticks = fw_ticks + 1u;
     bc_mark_hold_begin();
     for (m = 0; m < n; m++) send_frame(&fr[m]);
     receive_set();
