@@ -33,7 +33,8 @@ class InprocTransport:
                           mpc_code=o.mpc_code, mpc_iters=o.mpc_iters,
                           mpc_grad_norm=float(o.mpc_grad_norm), mpc_solved=bool(o.mpc_solved),
                           solve_us=dt_us, alip=np.array(o.alip[:]), plan=np.array(o.plan[:]),
-                          com=np.array(o.com[:]), lc=float(o.lc))
+                          com=np.array(o.com[:]), lc=float(o.lc), est=np.array(o.est[:]),
+                          foot_scale=float(o.foot_scale))
 
     def close(self) -> None:
         self.ctrl = None

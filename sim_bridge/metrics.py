@@ -30,8 +30,8 @@ Pass criteria (SPEC section 9; tolerances in `Criteria`):
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Mapping
+from dataclasses import dataclass, replace
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -46,6 +46,7 @@ class Criteria:
     recover_window_s: float = 3.0
     tau_max_nm: float = 250.0
     tau_tol_nm: float = 1e-9
+    mismatch_window_s: float = 5.0      # RIST-style settle window on a mismatched plant
 
 
 def _f(x: Any) -> float | None:
@@ -53,14 +54,24 @@ def _f(x: Any) -> float | None:
     return x if np.isfinite(x) else None
 
 
-def errors(run: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Signed error series: x_c, h - h_ref, torso - torso_ref."""
+def errors(run: Mapping[str, np.ndarray], mismatch: bool = False) -> dict[str, np.ndarray]:
+    """Signed error series: x_c, h - h_ref, torso - torso_ref (true, world frame).
+
+    mismatch: the height is the one the nominal model computes from the true joint angles
+    (`com_model`), since no controller can know the real link lengths; the true height
+    error is then `h_true_m`, reported and not judged."""
     com = np.asarray(run["com"], dtype=float)
     t = np.asarray(run["t"], dtype=float)
     h_ref = np.broadcast_to(np.asarray(run.get("h_ref", 0.9), dtype=float), t.shape)
     th_ref = np.broadcast_to(np.asarray(run.get("torso_ref", np.pi / 2), dtype=float), t.shape)
-    return {"x_c_m": com[:, 0], "h_m": com[:, 1] - h_ref,
-            "torso_rad": np.asarray(run["torso"], dtype=float) - th_ref}
+    out = {"x_c_m": com[:, 0], "h_m": com[:, 1] - h_ref,
+           "torso_rad": np.asarray(run["torso"], dtype=float) - th_ref}
+    if mismatch:
+        if "com_model" not in run:
+            raise ValueError("a mismatched plant's run needs the com_model column")
+        out["h_true_m"] = out["h_m"]
+        out["h_m"] = np.asarray(run["com_model"], dtype=float)[:, 1] - h_ref
+    return out
 
 
 def settle_index(ok: np.ndarray) -> int | None:
@@ -126,15 +137,23 @@ def hvt_steps(t: np.ndarray, h: np.ndarray, h_ref: np.ndarray, torso_err: np.nda
 
 
 def summarize(run: Mapping[str, np.ndarray], kind: str,
-              criteria: Criteria | None = None) -> dict[str, Any]:
-    """The run JSON (see the module docstring) from the run arrays."""
+              criteria: Criteria | None = None,
+              mismatch: Sequence[str] = ()) -> dict[str, Any]:
+    """The run JSON (see the module docstring) from the run arrays.
+
+    mismatch: the [plant] keys that differ from the nominal plant; when any does, the
+    mismatch criteria apply (SPEC section 9): heights from the nominal model of the true
+    joint angles, and a RIST-style start settles within `mismatch_window_s`."""
     c = criteria or Criteria()
+    mismatch = list(mismatch)
+    if mismatch:
+        c = replace(c, rist_window_s=c.mismatch_window_s)
     if kind not in ("rist", "hvt", "edt", "push"):
         raise ValueError(f"unknown scenario kind {kind!r}")
     t = np.asarray(run["t"], dtype=float)
     n = len(t)
     dt = float(run["dt"]) if "dt" in run else (float(t[1] - t[0]) if n > 1 else 1e-3)
-    err = errors(run)
+    err = errors(run, bool(mismatch))
     ok = ((np.abs(err["x_c_m"]) < c.tol_x_m) & (np.abs(err["h_m"]) < c.tol_h_m)
           & (np.abs(err["torso_rad"]) < c.tol_torso_rad))
     k = settle_index(ok)
@@ -157,6 +176,10 @@ def summarize(run: Mapping[str, np.ndarray], kind: str,
     out: dict[str, Any] = {
         "kind": kind,
         "success": False,
+        "criteria": {"set": "mismatch" if mismatch else "nominal", "plant_keys": mismatch,
+                     "settle_window_s": c.rist_window_s,
+                     "height": "nominal model from the true joint angles" if mismatch
+                     else "true COM"},
         "settle_time_s": settle_t,
         "final_error": {key: _f(abs(v[-1])) for key, v in err.items()},
         "max_error_after_settle": None if k is None else
@@ -178,7 +201,7 @@ def summarize(run: Mapping[str, np.ndarray], kind: str,
         out["success"] = bool(in_time and clean)
     elif kind == "hvt":
         h_ref = np.broadcast_to(np.asarray(run.get("h_ref", 0.9), dtype=float), t.shape)
-        steps = hvt_steps(t, np.asarray(run["com"])[:, 1], h_ref, err["torso_rad"], c)
+        steps = hvt_steps(t, err["h_m"] + h_ref, h_ref, err["torso_rad"], c)
         out["steps"] = steps
         out["success"] = bool(clean and all(s["ok"] for s in steps))
     else:

@@ -63,9 +63,21 @@ the controller columns are its output for that tick; the force columns cover the
     plan         (N,2)  controller's planned [L_c, u_a]
     com_ctrl     (N,2)  controller's measured [x_c, z_c]   (StepOutput.com)
     lc           (N,)   controller's measured L_c          (StepOutput.lc)
+    est          (N,4)  offset-free estimator: w (N m), torso offset (rad), height-task
+                        integral (m/s^2), load scale        (StepOutput.est)
+    foot_scale   (N,)   fraction of the controller's foot and friction in use
+    com_model    (N,2)  m  the nominal model's COM from the true joint angles (foot frame)
   scalars / metadata (0-d or small arrays):
     dt, mass (plant total), g, mu, d_max, tau_max, q_lo (3,), q_hi (3,),
-    mass_scale (3,), length_scale (3,), actuation_delay_ms, encoder (str), seed
+    mass_scale (3,), length_scale (3,), actuation_delay_ms, encoder (str), seed,
+    payload_kg, com_offset, torque_scale, joint_friction_nm, ground_slope_rad, mismatch
+      (the three in the middle (3,); mismatch: some [plant] key differs from the nominal)
+
+On a tilted ground (ground_slope_rad) com, com_vel, torso, lc_plant and L_plant are in the
+world frame (gravity), with the ankle as origin; q stays relative, as the encoders see it;
+f_ground is [along the ground, normal to it], the frame the foot checks need. tau_applied is
+the joint torque, torque_scale x the clamped command; the ankle's foot check adds the
+ankle joint's friction torque to it (it acts between foot and shank).
 """
 from __future__ import annotations
 
@@ -111,6 +123,11 @@ class PlantConfig:
     encoder: str = "ideal"                             # "ideal" or "mit"
     velocity_noise_std: float = 0.0                    # rad/s, added before quantisation
     seed: int = 0                                      # noise generator seed
+    payload_kg: float = 0.0                            # point mass at the top of the torso
+    com_offset: Sequence[float] = (0.5, 0.5, 0.5)      # link COM as a fraction of its length
+    torque_scale: Sequence[float] = (1.0, 1.0, 1.0)    # motor torque-constant error per joint
+    joint_friction_nm: Sequence[float] = (0.0, 0.0, 0.0)  # Coulomb friction per joint (N m)
+    ground_slope_rad: float = 0.0                      # ground (and foot) tilt about y, + = toe up
     mu: float = 0.8                                    # foot friction coefficient
     d_max: float = 0.1                                 # foot half length (m)
     foot_tol_n: float = 0.5                            # force tolerance (N), ~0.13 % of m g
@@ -141,6 +158,7 @@ class Measurement:
     L: float                 # angular momentum about the ankle, +y
     limit_hit: np.ndarray    # (3,) bool
     branch_flip: bool
+    com_model: np.ndarray    # (2,) nominal model's COM from the true joint angles, foot frame
 
 
 @dataclass
@@ -156,10 +174,29 @@ class StepReport:
 def scale_mjcf(xml_text: str, mass_scale: Sequence[float],
                length_scale: Sequence[float]) -> str:
     """Return the TPM MJCF with link masses and lengths scaled (one factor per link)."""
-    ms = _vec3(mass_scale, "mass_scale")
-    ls = _vec3(length_scale, "length_scale")
+    return edit_mjcf(xml_text, PlantConfig(mass_scale=mass_scale, length_scale=length_scale))
+
+
+def edit_mjcf(xml_text: str, cfg: PlantConfig) -> str:
+    """The TPM MJCF with the plant errors of cfg (the controller is told none of them):
+    link masses and lengths scaled, link COMs at com_offset of each (scaled) link, a point
+    payload at the top of the torso, motor gears = torque_scale, joint frictionloss, and
+    the robot's base (the ankle, and with it the foot) tilted by ground_slope_rad."""
+    ms = _vec3(cfg.mass_scale, "mass_scale")
+    ls = _vec3(cfg.length_scale, "length_scale")
+    co = _vec3(cfg.com_offset, "com_offset")
+    ts = _vec3(cfg.torque_scale, "torque_scale")
+    fr = _vec3(cfg.joint_friction_nm, "joint_friction_nm")
     if np.any(ms <= 0) or np.any(ls <= 0):
         raise ValueError("mass_scale and length_scale must be positive")
+    if np.any(co <= 0) or np.any(co >= 1):
+        raise ValueError(f"com_offset must lie in (0, 1), got {tuple(co)}")
+    if np.any(ts <= 0) or np.any(fr < 0):
+        raise ValueError("torque_scale must be positive and joint_friction_nm >= 0")
+    if not (math.isfinite(cfg.payload_kg) and cfg.payload_kg >= 0):
+        raise ValueError(f"payload_kg must be >= 0, got {cfg.payload_kg!r}")
+    if not (math.isfinite(cfg.ground_slope_rad) and abs(cfg.ground_slope_rad) < 0.5):
+        raise ValueError(f"ground_slope_rad must be in (-0.5, 0.5), got {cfg.ground_slope_rad!r}")
     root = ET.fromstring(xml_text)
     bodies = {b.get("name"): b for b in root.iter("body")}
 
@@ -171,7 +208,8 @@ def scale_mjcf(xml_text: str, mass_scale: Sequence[float],
         inertial = body.find("inertial")
         assert inertial is not None, f"body {name} needs an <inertial>"
         inertial.set("mass", repr(float(inertial.get("mass")) * ms[i]))
-        inertial.set("pos", scaled(inertial.get("pos"), ls[i]))
+        # The model's COM is at the midpoint: com_offset 0.5 keeps it there.
+        inertial.set("pos", scaled(inertial.get("pos"), ls[i] * co[i] / 0.5))
         for g in body.findall("geom"):
             if g.get("fromto"):
                 g.set("fromto", scaled(g.get("fromto"), ls[i]))
@@ -181,16 +219,89 @@ def scale_mjcf(xml_text: str, mass_scale: Sequence[float],
             s.set("pos", scaled(s.get("pos"), ls[i]))
         for child in body.findall("body"):      # next link starts at this link's tip
             child.set("pos", scaled(child.get("pos"), ls[i]))
+        joint = body.find("joint")
+        if joint is not None and fr[i] > 0:
+            joint.set("frictionloss", repr(float(fr[i])))
+    if cfg.payload_kg > 0:
+        torso = bodies["torso"]
+        tip = torso.find("geom").get("fromto").split()[3:]
+        pay = ET.SubElement(torso, "body", name="payload", pos=" ".join(tip))
+        ET.SubElement(pay, "inertial", pos="0 0 0", mass=repr(float(cfg.payload_kg)),
+                      diaginertia="1e-6 1e-6 1e-6")
+    motors = {mt.get("joint"): mt for mt in root.find("actuator").findall("motor")}
+    for i, name in enumerate(JOINTS):
+        if ts[i] != 1:
+            motors[name].set("gear", repr(float(ts[i])))
+    if cfg.ground_slope_rad:
+        # A rotation about -y by the slope (the hinges' CCW sense) lifts the foot's +x end.
+        eul = f"0 {-float(cfg.ground_slope_rad)!r} 0"
+        bodies["shank"].set("euler", eul)
+        for g in root.find("worldbody").findall("geom"):
+            if g.get("name") == "foot":
+                g.set("euler", eul)
     return ET.tostring(root, encoding="unicode")
 
 
 def load_model(mass_scale: Sequence[float] = (1, 1, 1), length_scale: Sequence[float] = (1, 1, 1),
-               model_path: str | Path | None = None) -> mujoco.MjModel:
+               model_path: str | Path | None = None,
+               config: PlantConfig | None = None) -> mujoco.MjModel:
+    """The compiled plant: config's errors if given, else only the two scales."""
     text = Path(model_path or MODEL_PATH).read_text()
-    if np.any(_vec3(mass_scale, "mass_scale") != 1) or np.any(
-            _vec3(length_scale, "length_scale") != 1):
-        text = scale_mjcf(text, mass_scale, length_scale)
+    cfg = config or PlantConfig(mass_scale=mass_scale, length_scale=length_scale)
+    if not is_nominal_model(cfg):
+        text = edit_mjcf(text, cfg)
     return mujoco.MjModel.from_xml_string(text)
+
+
+_MODEL_KEYS = ("mass_scale", "length_scale", "payload_kg", "com_offset", "torque_scale",
+               "joint_friction_nm", "ground_slope_rad")
+# [plant] keys that make the robot differ from the controller's model (the encoder, its
+# noise and the delay are measurement and actuation, not the model).
+MISMATCH_KEYS = _MODEL_KEYS + ("actuation_delay_ms", "encoder", "velocity_noise_std")
+
+
+def _differs(cfg: PlantConfig, key: str) -> bool:
+    ref = getattr(PlantConfig(), key)
+    val = getattr(cfg, key)
+    if isinstance(ref, str):
+        return val != ref
+    return bool(np.any(np.asarray(val, dtype=float) != np.asarray(ref, dtype=float)))
+
+
+def is_nominal_model(cfg: PlantConfig) -> bool:
+    return not any(_differs(cfg, k) for k in _MODEL_KEYS)
+
+
+def mismatched_keys(cfg: PlantConfig) -> list[str]:
+    """The [plant] keys of cfg that differ from the nominal plant."""
+    return [k for k in MISMATCH_KEYS if _differs(cfg, k)]
+
+
+def plant_json(cfg: PlantConfig) -> dict[str, Any]:
+    """The run JSON's `plant` object: every [plant] key as drawn for this run."""
+    out: dict[str, Any] = {}
+    for k in MISMATCH_KEYS:
+        v = getattr(cfg, k)
+        out[k] = v if isinstance(v, str) else (
+            float(v) if np.ndim(v) == 0 else [float(x) for x in v])
+    return out
+
+
+# Nominal model (SPEC section 2): what the controller believes, for the height criterion.
+_NOM_LEN = np.array([0.5, 0.5, 0.6])
+_NOM_MASS = np.array([5.0, 5.0, 30.0])
+
+
+def nominal_com(q: Sequence[float]) -> np.ndarray:
+    """The nominal model's COM [x, z] (m) in the foot frame, from joint angles q (rad)."""
+    th = np.cumsum(np.asarray(q, dtype=float))
+    c, s = np.cos(th), np.sin(th)
+    base = np.concatenate([[0.0], np.cumsum(_NOM_LEN * c)[:-1]]), \
+        np.concatenate([[0.0], np.cumsum(_NOM_LEN * s)[:-1]])
+    x = base[0] + 0.5 * _NOM_LEN * c
+    z = base[1] + 0.5 * _NOM_LEN * s
+    m = _NOM_MASS
+    return np.array([float(m @ x / m.sum()), float(m @ z / m.sum())])
 
 
 def mit_quantise(x: Sequence[float] | np.ndarray, lo: float, hi: float,
@@ -239,7 +350,7 @@ class Plant:
         self.cfg = cfg = config or PlantConfig()
         if cfg.encoder not in ("ideal", "mit"):
             raise ValueError(f"encoder must be 'ideal' or 'mit', got {cfg.encoder!r}")
-        self.model = load_model(cfg.mass_scale, cfg.length_scale, cfg.model_path)
+        self.model = load_model(model_path=cfg.model_path, config=cfg)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.dt = float(m.opt.timestep)
@@ -248,6 +359,9 @@ class Plant:
         self.q_lo = m.jnt_range[:, 0].copy()
         self.q_hi = m.jnt_range[:, 1].copy()
         self.tau_max = m.actuator_ctrlrange[:, 1].copy()
+        self.gear = m.actuator_gear[:, 0].copy()        # torque_scale: joint torque / command
+        self.slope = float(cfg.ground_slope_rad)
+        self._cs, self._sn = math.cos(self.slope), math.sin(self.slope)
         self._lo_m = [float(v) + LIMIT_MARGIN_RAD for v in self.q_lo]
         self._hi_m = [float(v) - LIMIT_MARGIN_RAD for v in self.q_hi]
         steps = cfg.actuation_delay_ms * 1e-3 / self.dt
@@ -314,9 +428,11 @@ class Plant:
         lo, hi = self._lo_m, self._hi_m
         limit = np.array([q1 < lo[0] or q1 > hi[0], q2 < lo[1] or q2 > hi[1],
                           q3 < lo[2] or q3 > hi[2]])
+        # World frame (gravity) quantities: the torso's elevation includes the slope.
         return Measurement(t=self._k * self.dt, q=q_s, qd=qd_s, q_true=q, qd_true=qd,
-                           com=com, com_vel=vel, torso=q1 + q2 + q3, lc=lc,
-                           L=float(L), limit_hit=limit, branch_flip=q2 <= 0.0)
+                           com=com, com_vel=vel, torso=q1 + q2 + q3 + self.slope, lc=lc,
+                           L=float(L), limit_hit=limit, branch_flip=q2 <= 0.0,
+                           com_model=nominal_com(q))
 
     # ---- stepping ----
     def push_force_at(self, t: float) -> dict[str, float]:
@@ -348,15 +464,21 @@ class Plant:
             raise RuntimeError("Plant.step before Plant.reset")
         v0x, v0z = self.measurement.com_vel
         mujoco.mj_step(self.model, d)
+        # Joint friction (and a limit stop) at the ankle acts between foot and shank too.
+        ankle_extra = float(d.qfrc_constraint[0])
         self._k += 1
         if f_push:
             d.xfrc_applied[:] = 0.0
         mujoco.mj_forward(self.model, d)      # RK4 leaves derived fields of its last stage
         meas = self._measure()
         m, dt, cfg = self.mass, self.dt, self.cfg
-        fx = m * (meas.com_vel[0] - v0x) / dt - f_push
-        fz = m * ((meas.com_vel[1] - v0z) / dt + self.g)
-        ta = abs(float(applied[0]))
+        fxw = m * (meas.com_vel[0] - v0x) / dt - f_push
+        fzw = m * ((meas.com_vel[1] - v0z) / dt + self.g)
+        # Foot frame: along the (tilted) ground and normal to it.
+        fx = self._cs * fxw + self._sn * fzw
+        fz = -self._sn * fxw + self._cs * fzw
+        applied = applied * self.gear
+        ta = abs(float(applied[0]) + ankle_extra)
         lifted = fz < -cfg.foot_tol_n
         tipped = lifted or ta > cfg.d_max * fz + cfg.foot_tol_nm
         slipped = abs(fx) > cfg.mu * fz + cfg.foot_tol_n
@@ -366,11 +488,12 @@ class Plant:
                           slipped=bool(slipped), lifted=bool(lifted)), meas
 
 
-_ROW_FIELDS = ("t", "q", "qd", "q_meas", "qd_meas", "com", "com_vel", "torso", "lc_plant",
+_ROW_FIELDS = ("t", "q", "qd", "q_meas", "qd_meas", "com", "com_vel", "com_model", "torso",
+               "lc_plant",
                "L_plant", "limit_hit", "branch_flip", "tau", "tau_applied", "f_ground",
                "tipped", "slipped", "lifted", "push_force", "h_ref", "torso_ref", "mode",
                "faults", "mpc_code", "mpc_iters", "mpc_grad_norm", "mpc_solved", "solve_us",
-               "alip", "plan", "com_ctrl", "lc")
+               "alip", "plan", "com_ctrl", "lc", "est", "foot_scale")
 _INT_FIELDS = ("mode", "faults", "mpc_code", "mpc_iters")
 
 
@@ -385,7 +508,7 @@ class Recorder:
         g = getattr
         self.rows.append((
             meas.t, meas.q_true, meas.qd_true, meas.q, meas.qd, meas.com, meas.com_vel,
-            meas.torso, meas.lc, meas.L, meas.limit_hit, meas.branch_flip,
+            meas.com_model, meas.torso, meas.lc, meas.L, meas.limit_hit, meas.branch_flip,
             np.array(out.tau, dtype=float), report.tau_applied, report.f_ground,
             report.tipped, report.slipped, report.lifted, report.push_force, float(h_ref),
             float(torso_ref), int(g(out, "mode", 0)), int(g(out, "faults", 0)),
@@ -393,7 +516,9 @@ class Recorder:
             float(g(out, "mpc_grad_norm", 0.0)), bool(g(out, "mpc_solved", False)),
             float(g(out, "solve_us", 0.0)), np.array(g(out, "alip", (0.0, 0.0)), dtype=float),
             np.array(g(out, "plan", (0.0, 0.0)), dtype=float),
-            np.array(g(out, "com", (0.0, 0.0)), dtype=float), float(g(out, "lc", 0.0))))
+            np.array(g(out, "com", (0.0, 0.0)), dtype=float), float(g(out, "lc", 0.0)),
+            np.array(g(out, "est", (0.0, 0.0, 0.0, 1.0)), dtype=float),
+            float(g(out, "foot_scale", 1.0))))
 
     def arrays(self, plant: Plant | None = None) -> dict[str, np.ndarray]:
         cols = list(zip(*self.rows)) if self.rows else [()] * len(_ROW_FIELDS)
@@ -408,6 +533,12 @@ class Recorder:
                      mass_scale=_vec3(c.mass_scale, "mass_scale"),
                      length_scale=_vec3(c.length_scale, "length_scale"),
                      actuation_delay_ms=np.array(float(c.actuation_delay_ms)),
+                     payload_kg=np.array(float(c.payload_kg)),
+                     com_offset=_vec3(c.com_offset, "com_offset"),
+                     torque_scale=_vec3(c.torque_scale, "torque_scale"),
+                     joint_friction_nm=_vec3(c.joint_friction_nm, "joint_friction_nm"),
+                     ground_slope_rad=np.array(float(c.ground_slope_rad)),
+                     mismatch=np.array(bool(mismatched_keys(c))),
                      encoder=np.array(c.encoder), seed=np.array(int(c.seed)))
         return a
 

@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 
 from . import metrics
-from .plant import Plant, PushSpec, Recorder
+from .plant import Plant, PushSpec, Recorder, mismatched_keys, plant_json
 from .scenario import Scenario, ScenarioError, parse, read_text
 from .transport import ControllerSettings, StepInput, Transport
 
@@ -130,7 +130,11 @@ def run_scenario(scn: Scenario, run_index: int, transport: Transport, out_dir: P
     # Pre-fill a delay FIFO with the start state's gravity torque, so the robot does not
     # sag during the first delay_steps ticks (and reset again with that fill).
     if plant.delay_steps:
-        fill = gravity_torque(plant)
+        # The commands that held it before the release; the ankle's within the foot,
+        # since no hold could push the centre of pressure past the toe or heel.
+        fill = gravity_torque(plant) / plant.gear
+        edge = 0.98 * plant.cfg.d_max * plant.mass * plant.g / plant.gear[0]
+        fill[0] = float(np.clip(fill[0], -edge, edge))
         meas = plant.reset(spec.q0, spec.qd0, tau_fill=fill, pushes=pushes)
     transport.reset(scn.controller)
     rec = Recorder()
@@ -155,16 +159,13 @@ def run_scenario(scn: Scenario, run_index: int, transport: Transport, out_dir: P
     arrays = rec.arrays(plant)          # its "seed" is the plant's noise seed
     arrays["scenario_seed"] = np.array(int(scn.seed))
     arrays["run_index"] = np.array(int(run_index))
-    result = metrics.summarize(arrays, scn.kind)
+    result = metrics.summarize(arrays, scn.kind, mismatch=mismatched_keys(spec.plant))
     wall = time.perf_counter() - wall0
     result.update(scenario=scn.name or scn.kind, run_index=int(run_index), seed=int(scn.seed),
                   duration_s=float(scn.duration_s), ticks=len(rec.rows),
                   stopped_early=stopped_early, wall_s=round(wall, 3),
                   realtime_factor=round(len(rec.rows) * plant.dt / wall, 2) if wall else None,
-                  plant={"mass_scale": list(map(float, spec.plant.mass_scale)),
-                         "length_scale": list(map(float, spec.plant.length_scale)),
-                         "actuation_delay_ms": float(spec.plant.actuation_delay_ms),
-                         "encoder": spec.plant.encoder},
+                  plant=plant_json(spec.plant),
                   q0=[float(x) for x in spec.q0], qd0=[float(x) for x in spec.qd0])
     if out_dir is not None:
         out_dir = Path(out_dir)

@@ -28,6 +28,15 @@ Top level
     actuation_delay_ms   whole ms, 0..50 (default 0)
     encoder     "ideal" | "mit" (default "ideal")
     velocity_noise_std   rad/s >= 0 (default 0)
+    payload_kg  point mass at the top of the torso, kg, 0..50 (default 0)
+    com_offset  link COM as a fraction of the link from its joint, per link, (0.05, 0.95)
+                (default 0.5: the midpoint, as the model has it)
+    torque_scale         motor torque-constant error per joint, 0.5..1.5 (default 1)
+    joint_friction_nm    Coulomb friction per joint, N m, 0..20 (default 0)
+    ground_slope_rad     ground (and foot) tilt about y, -0.3..0.3, + lifts the toe (default 0)
+                With randomize = true each of these five is a range as well ([lo, hi];
+                per link or joint: one pair or three), drawn per run.
+                A plant with any key off its default is judged by the mismatch criteria.
 [controller]    -> sim_bridge.transport.ControllerSettings
     solver "newton"|"ngd", horizon 1..20, mpc_period_ticks >= 1, precision "float"|"double"
 
@@ -109,6 +118,35 @@ class PlantSettings:
     actuation_delay_ms: float = 0.0
     encoder: str = "ideal"
     velocity_noise_std: float = 0.0
+    # Vec3 / float, or ranges when randomize (see _PLANT_ERRORS)
+    payload_kg: Any = 0.0
+    com_offset: Any = (0.5, 0.5, 0.5)
+    torque_scale: Any = (1.0, 1.0, 1.0)
+    joint_friction_nm: Any = (0.0, 0.0, 0.0)
+    ground_slope_rad: Any = 0.0
+
+    def draw_errors(self, rng: np.random.Generator) -> dict[str, Any]:
+        """The five plant errors of one run (ranges drawn uniformly when randomize)."""
+        out: dict[str, Any] = {}
+        for key, (per_link, _lo, _hi, _dflt) in _PLANT_ERRORS.items():
+            v = getattr(self, key)
+            if self.randomize:
+                pairs = v if per_link else (v,)
+                drawn = tuple(float(rng.uniform(lo, hi)) for lo, hi in pairs)
+                out[key] = drawn if per_link else drawn[0]
+            else:
+                out[key] = v
+        return out
+
+
+# [plant] error keys: per link/joint?, bounds, default.
+_PLANT_ERRORS: dict[str, tuple[bool, float, float, float]] = {
+    "payload_kg": (False, 0.0, 50.0, 0.0),
+    "com_offset": (True, 0.05, 0.95, 0.5),
+    "torque_scale": (True, 0.5, 1.5, 1.0),
+    "joint_friction_nm": (True, 0.0, 20.0, 0.0),
+    "ground_slope_rad": (False, -0.3, 0.3, 0.0),
+}
 
 
 @dataclass(frozen=True)
@@ -149,9 +187,11 @@ class Scenario:
         else:
             ms, ls = tuple(p.mass_scale), tuple(p.length_scale)
         noise_seed = int(rng.integers(0, 2**31 - 1))
+        # A generator of their own, so adding these keys changed no earlier draw.
+        errs = p.draw_errors(np.random.default_rng([self.seed, index, 1]))
         cfg = PlantConfig(mass_scale=ms, length_scale=ls,
                           actuation_delay_ms=p.actuation_delay_ms, encoder=p.encoder,
-                          velocity_noise_std=p.velocity_noise_std, seed=noise_seed)
+                          velocity_noise_std=p.velocity_noise_std, seed=noise_seed, **errs)
         return RunSpec(index=index, seed=self.seed, q0=NOMINAL_Q + dq, qd0=dqd, plant=cfg,
                        pushes=tuple(x.spec() for x in self.pushes))
 
@@ -223,19 +263,34 @@ def _vec3(v: Any, table: str, key: str, lo: float | None = None, hi: float | Non
     return (x, x, x)
 
 
-def _ranges3(v: Any, table: str, key: str) -> tuple[tuple[float, float], ...]:
+def _ranges3(v: Any, table: str, key: str, bounds: tuple[float, float] = SCALE_RANGE
+             ) -> tuple[tuple[float, float], ...]:
     """[lo, hi] for all links, or three [lo, hi] pairs."""
     def pair(p: Any) -> tuple[float, float]:
         if not (isinstance(p, list) and len(p) == 2):
             raise ScenarioError(f"{_where(table, key)} with randomize = true must be "
                                 f"[lo, hi] or three [lo, hi] pairs, got {p!r}")
-        lo, hi = (_num(x, table, key, *SCALE_RANGE) for x in p)
+        lo, hi = (_num(x, table, key, *bounds) for x in p)
         if lo > hi:
             raise ScenarioError(f"{_where(table, key)}: range [{lo:g}, {hi:g}] has lo > hi")
         return lo, hi
     if isinstance(v, list) and len(v) == 3 and all(isinstance(p, list) for p in v):
         return tuple(pair(p) for p in v)
     return (pair(v),) * 3
+
+
+def _plant_error(t: dict, key: str, randomize: bool) -> Any:
+    """One of the [plant] error keys: a value (or, with randomize, a range) in bounds."""
+    per_link, lo, hi, dflt = _PLANT_ERRORS[key]
+    v = t.get(key)
+    if v is None:
+        return ((dflt, dflt),) * 3 if randomize and per_link else (
+            (dflt, dflt) if randomize else ((dflt,) * 3 if per_link else dflt))
+    if per_link:
+        return _ranges3(v, "plant", key, (lo, hi)) if randomize else _vec3(v, "plant", key, lo, hi)
+    if randomize:
+        return _ranges3(v, "plant", key, (lo, hi))[0]
+    return _num(v, "plant", key, lo, hi)
 
 
 def _table(d: dict, key: str) -> dict:
@@ -329,7 +384,7 @@ def parse(data: dict, source: str = "") -> Scenario:
 
     t = _table(data, "plant")
     _check_keys(t, {"mass_scale", "length_scale", "randomize", "actuation_delay_ms",
-                    "encoder", "velocity_noise_std"}, "plant")
+                    "encoder", "velocity_noise_std", *_PLANT_ERRORS}, "plant")
     randomize = _bool(t.get("randomize", False), "plant", "randomize")
     if randomize:
         ms: Any = _ranges3(t.get("mass_scale", [1.0, 1.0]), "plant", "mass_scale")
@@ -346,7 +401,8 @@ def parse(data: dict, source: str = "") -> Scenario:
                           encoder=_str(t.get("encoder", "ideal"), "plant", "encoder",
                                        ("ideal", "mit")),
                           velocity_noise_std=_num(t.get("velocity_noise_std", 0.0), "plant",
-                                                  "velocity_noise_std", 0.0, 10.0))
+                                                  "velocity_noise_std", 0.0, 10.0),
+                          **{key: _plant_error(t, key, randomize) for key in _PLANT_ERRORS})
 
     t = _table(data, "controller")
     _check_keys(t, {"solver", "horizon", "mpc_period_ticks", "precision"}, "controller")

@@ -45,6 +45,10 @@ class StepOutput:
     plan: np.ndarray = field(default_factory=lambda: np.zeros(2))   # planned [L_c, u_a]
     com: np.ndarray = field(default_factory=lambda: np.zeros(2))    # measured [x_c, z_c] (m)
     lc: float = 0.0                 # measured centroidal angular momentum (kg m^2/s)
+    # offset-free estimator: ALIP disturbance (N m), torso offset (rad), height-task
+    # integral (m/s^2), load scale; and the fraction of the foot the ID-QP used
+    est: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 0.0, 1.0]))
+    foot_scale: float = 1.0
 
 
 class Transport(Protocol):

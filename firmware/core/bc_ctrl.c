@@ -61,12 +61,40 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->rec_dh_back = BC_R(0.3);
     c->rec_dh_fwd = BC_R(0.16);
     c->rec_rise_v = BC_R(0.1);
+    c->qd_lpf_hz = BC_R(50.0);
+    c->est_w_omega = BC_R(4.0);      /* 0.5 s to settle the ALIP offset */
+    c->est_w_gate = BC_R(1.5);       /* kg m^2/s: the MIT velocity LSB moves L by about 1 */
+    c->est_w_max = BC_R(40.0);       /* 10 cm of COM at m g: lengths and a 0.05 rad slope */
+    c->est_th_rate = BC_R(1.5);
+    c->est_th_max = BC_R(0.15);
+    c->est_h_ki = BC_R(1000.0);      /* PI zero at 2.5 rad/s under kp_h = 400 */
+    c->est_h_max = BC_R(3.0);
+    c->est_k_rate = BC_R(4.0);
+    c->est_k_qd_max = BC_R(0.3);
+    c->est_k_min = BC_R(0.6);
+    c->est_k_max = BC_R(1.6);
+    c->mass_unc0 = BC_R(0.2);        /* loads off by up to 20 % before any estimate */
+    c->mass_unc_min = BC_R(0.0);
+    c->est_z_omega = BC_R(60.0);     /* the prior's share is 10 % after 85 ms */
+    c->fz_noise = BC_R(0.01);
+    c->torque_unc = BC_R(0.02);
 }
 
 /* 1/(m z omega) of the problem (1/(kg m/s)): L / (m z omega) is the capture point's
  * offset from the COM (m). */
 static real_t plan_cp_gain(const bc_mpc_prob_t *p) {
     return BC_R(1.0) / (p->alip.m * p->alip.z * p->alip.omega);
+}
+
+static void est_reset(bc_ctrl_t *c) {
+    bc_isr_state_t *e = &c->isr;
+    e->L_hat = e->w_hat = e->th_off = e->h_int = BC_R(0.0);
+    e->k_num = e->k_den = BC_R(0.0);
+    e->k_load = BC_R(1.0);
+    e->unc = c->cfg->mass_unc0;
+    e->pz_hat = e->wz_hat = BC_R(0.0);
+    e->est_t = BC_R(0.0);
+    e->est_init = 0;
 }
 
 int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
@@ -81,6 +109,7 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
     for (i = 0; i < BC_REJ_N; i++) c->isr.rejects[i] = 0u;
     c->isr.last_seq = 0u; c->isr.last_t_us = 0u;
     c->isr.have_input = 0;
+    c->isr.have_qd = 0;
     for (i = 0; i < BC_NQ; i++) { c->isr.q[i] = BC_R(0.0); c->isr.qd[i] = BC_R(0.0); c->isr.tau[i] = BC_R(0.0); }
     c->isr.h_ref = BC_R(0.9);
     c->isr.th_ref = BC_PI_2;
@@ -91,6 +120,7 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
     c->isr.s[0] = c->isr.s[1] = BC_R(0.0);
     c->isr.tick_count = 0u;
     c->isr.fail_streak = c->isr.sat_streak = c->isr.fall_streak = 0;
+    est_reset(c);
     if (bc_mpc_setup(&cfg->mpc, bc_model_total_mass(&cfg->model), cfg->model.g, c->isr.h_ref,
                      &c->task.prob) != BC_OK)
         return BC_ERR_CONFIG;
@@ -116,6 +146,7 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
     }
     c->xfer.plan_idx = 0;
     c->isr.id.flags = 0u; c->isr.id.iters = 0;
+    c->isr.id.f[0] = c->isr.id.f[1] = BC_R(0.0);
     c->isr.mode = BC_MODE_STANDBY;
     return BC_OK;
 }
@@ -125,6 +156,18 @@ void bc_ctrl_reset(bc_ctrl_t *c) {
     c->isr.fail_streak = c->isr.sat_streak = c->isr.fall_streak = 0;
     c->task.ws.valid = 0;
     if (c->isr.mode == BC_MODE_FAULT) c->isr.mode = BC_MODE_STANDBY;
+}
+
+/* The foot in use (fraction of d_foot and mu): the CoP and friction limits hold for a real
+ * normal force as low as the ID-QP's f_z times (1 - unc - ground force deficit - noise) and
+ * a motor torque as high as (1 + torque_unc). unc: the prior load uncertainty, decaying as
+ * the vertical observer converges; the deficit is what the observer measures. */
+static real_t foot_scale(const bc_ctrl_t *c) {
+    const bc_ctrl_cfg_t *cfg = c->cfg;
+    real_t mg = bc_model_total_mass(&cfg->model) * cfg->model.g * c->isr.k_load;
+    real_t lack = c->isr.wz_hat < BC_R(0.0) ? -c->isr.wz_hat / mg : BC_R(0.0);
+    real_t f = (BC_R(1.0) - c->isr.unc - lack - cfg->fz_noise) / (BC_R(1.0) + cfg->torque_unc);
+    return bc_clamp(f, BC_R(0.05), BC_R(1.0));
 }
 
 static void latch(bc_ctrl_t *c, unsigned fault) {
@@ -174,6 +217,91 @@ static void sanitize(const bc_ctrl_t *c, real_t tau[BC_NQ]) {
     for (i = 0; i < BC_NQ; i++) tau[i] = bc_isfinite(tau[i]) ? bc_clamp(tau[i], -lim, lim) : BC_R(0.0);
 }
 
+/* Smoothing factor of the velocity low-pass for one tick of dt (s); 1 = off. */
+static real_t cfg_qd_alpha(const bc_ctrl_cfg_t *cfg, real_t dt) {
+    real_t w = BC_R(6.283185307179586) * cfg->qd_lpf_hz * dt;
+    return cfg->qd_lpf_hz > BC_R(0.0) ? w / (BC_R(1.0) + w) : BC_R(1.0);
+}
+
+/* The ALIP's x_c with the disturbance moved into it (m): L_dot = m g (x_c + w/(m g)) + u_a,
+ * so the MPC's target x_c + w/(m g) = 0 is the steady state with zero ankle torque. */
+static real_t alip_x(const bc_ctrl_t *c) {
+    const bc_model_t *m = &c->cfg->model;
+    return c->isr.s[0] + c->isr.w_hat / (bc_model_total_mass(m) * m->g);
+}
+
+/* One tick of the offset-free estimator (bc_ctrl_cfg_t est_*), after the kinematics.
+ * Uses the torques commanded on the previous tick (c->isr.tau), the ones the joints
+ * carried over the last period. Bounded: no loop longer than BC_NQ. */
+static void offset_free(bc_ctrl_t *c, real_t dt) {
+    const bc_ctrl_cfg_t *cfg = c->cfg;
+    bc_isr_state_t *e = &c->isr;
+    const real_t mt = bc_model_total_mass(&cfg->model), mg = mt * cfg->model.g;
+    real_t wo = cfg->est_w_omega, err, hh = BC_R(0.0);
+    int i, still = 1;
+    if (!e->est_init || e->mode != BC_MODE_BALANCE) {
+        e->pz_hat = mt * e->kin.comd[1];
+        e->wz_hat = BC_R(0.0);
+        e->est_t = BC_R(0.0);
+    } else {
+        /* Vertical observer, both poles at -wz: the real ground force against the ID-QP's
+         * prediction of the last tick (k m z_dd = f_z - k m g + w_z, momentum k m z_d). */
+        real_t km = e->k_load * mt, wz = cfg->est_z_omega;
+        real_t ez = km * e->kin.comd[1] - e->pz_hat, g;
+        e->pz_hat += dt * (e->id.f[1] - km * cfg->model.g + e->wz_hat + BC_R(2.0) * wz * ez);
+        e->wz_hat = bc_clamp(e->wz_hat + dt * wz * wz * ez, -km * cfg->model.g, km * cfg->model.g);
+        /* The prior's share decays as the observer's error does, (1 + wz t) e^(-wz t);
+         * bounded: est_t stops growing once the share is negligible. */
+        if (e->est_t * wz < BC_R(20.0)) e->est_t += dt;
+        g = wz * e->est_t;
+        e->unc = cfg->mass_unc_min + (cfg->mass_unc0 - cfg->mass_unc_min)
+                 * (BC_R(1.0) + g) * bc_exp(-g);
+    }
+    if (!e->est_init || e->mode != BC_MODE_BALANCE) {
+        /* Not balancing: hold the estimates, keep the observer on L. */
+        e->L_hat = e->s[1];
+        e->est_init = 1;
+        return;
+    }
+    /* ALIP observer, both poles at -wo: L_hat' = m g x + u_a + w + 2 wo e, w' = wo^2 e,
+     * u_a = -tau_ankle (the ALIP's input is about +y, the joint torque CCW). It runs in
+     * recovery too (about the ankle the ALIP is exact for the real robot, so w is still
+     * the model's error), except on an innovation above est_w_gate: a jump of L that
+     * no moment of the model's size explains is an impulse (a push), and the observer
+     * restarts from the measured L instead of winding w up on it. */
+    err = e->s[1] - e->L_hat;
+    if (bc_fabs(err) > cfg->est_w_gate) {
+        e->L_hat = e->s[1];
+    } else {
+        e->L_hat += dt * (mg * e->s[0] - e->tau[0] + e->w_hat + BC_R(2.0) * wo * err);
+        e->w_hat = bc_clamp(e->w_hat + dt * wo * wo * err, -cfg->est_w_max, cfg->est_w_max);
+    }
+    if (e->recover > BC_R(0.0)) return;  /* the integrators freeze in recovery */
+    /* Height: integral of the filtered reference's error (model height, m). */
+    e->h_int = bc_clamp(e->h_int + dt * cfg->est_h_ki * (e->hf[0] - e->kin.com[1]),
+                        -cfg->est_h_max, cfg->est_h_max);
+    for (i = 0; i < BC_NQ; i++) {
+        still &= bc_fabs(e->qd[i]) < cfg->est_k_qd_max;
+        hh += e->kin.h[i] * e->kin.h[i];
+    }
+    if (!still) return;
+    {
+        /* Quasi-static: the commanded torques are the real gravity torques. */
+        real_t a = dt * cfg->est_k_rate, ht = BC_R(0.0);
+        /* Torso: a hip torque tau_2 > 0 holds a torso leaning forward; its gravity
+         * stiffness m_3 g l_3/2 (N m/rad) turns it into the angle to add. */
+        real_t kth = cfg->model.mass[2] * cfg->model.g * BC_R(0.5) * cfg->model.len[2];
+        e->th_off = bc_clamp(e->th_off + dt * cfg->est_th_rate * e->tau[2] / kth,
+                             -cfg->est_th_max, cfg->est_th_max);
+        for (i = 0; i < BC_NQ; i++) ht += e->kin.h[i] * e->tau[i];
+        e->k_num += a * (ht - e->k_num);
+        e->k_den += a * (hh - e->k_den);
+        /* Until the fit has seen enough, k stays 1 and only the prior counts. */
+        if (e->k_den > BC_R(0.25) * hh && e->k_den > BC_R(1.0))
+            e->k_load = bc_clamp(e->k_num / e->k_den, cfg->est_k_min, cfg->est_k_max);
+    }
+}
+
 /* Validation, mode transitions on input, estimator, snapshot publication. Returns 1
  * when a new valid sample was taken. */
 static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
@@ -191,7 +319,18 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
     c->isr.have_input = 1;
     c->isr.last_seq = in->seq;
     c->isr.last_t_us = in->t_us;
-    for (i = 0; i < BC_NQ; i++) { c->isr.q[i] = in->q[i]; c->isr.qd[i] = in->qd[i]; }
+    {
+        /* Velocity low-pass (first order, qd_lpf_hz): an encoder's velocity LSB (MIT:
+         * 0.032 rad/s) flipping every tick would otherwise reach the torques through the
+         * tasks' rate gains as 20-40 N m of chatter at the ankle. */
+        real_t a = cfg_qd_alpha(c->cfg, dt);
+        for (i = 0; i < BC_NQ; i++) {
+            c->isr.q[i] = in->q[i];
+            c->isr.qd[i] = c->isr.have_qd ? c->isr.qd[i] + a * (in->qd[i] - c->isr.qd[i])
+                                          : in->qd[i];
+        }
+        c->isr.have_qd = 1;
+    }
     c->isr.h_ref = in->h_ref;
     c->isr.th_ref = in->th_ref;
     bc_model_eval(&c->cfg->model, c->isr.q, c->isr.qd, &c->isr.kin);
@@ -199,7 +338,7 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
     {
         /* Capture point (m) against the recovery band; fast attack, slow release. */
         /* The gain comes with the plan: the MPC task owns the problem it was built from. */
-        real_t cp = c->isr.s[0] + c->isr.s[1] * c->xfer.plans[c->xfer.plan_idx].cp_gain;
+        real_t cp = alip_x(c) + c->isr.s[1] * c->xfer.plans[c->xfer.plan_idx].cp_gain;
         real_t a = bc_clamp((bc_fabs(cp) - c->cfg->rec_cp_lo)
                             / (c->cfg->rec_cp_hi - c->cfg->rec_cp_lo), BC_R(0.0), BC_R(1.0));
         real_t fall = dt / c->cfg->rec_release_s;
@@ -208,6 +347,7 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
         c->isr.recover = a > c->isr.recover - fall ? a : c->isr.recover - fall;
         c->isr.cp = bc_isfinite(cp) ? cp : BC_R(0.0);
     }
+    offset_free(c, dt);
     if (c->isr.mode != BC_MODE_BALANCE) {
         /* (Re)start the filtered references from the measured posture. */
         c->isr.hf[0] = c->isr.kin.com[1]; c->isr.hf[1] = c->isr.kin.comd[1]; c->isr.hf[2] = BC_R(0.0);
@@ -226,7 +366,7 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
     seq = c->xfer.snap_seq;
     c->xfer.snap_seq = seq + 1u;
     BC_BARRIER();
-    c->xfer.snap.s[0] = c->isr.s[0]; c->xfer.snap.s[1] = c->isr.s[1];
+    c->xfer.snap.s[0] = alip_x(c); c->xfer.snap.s[1] = c->isr.s[1];
     c->xfer.snap.h_ref = c->isr.hf[0];
     c->xfer.snap.recover = c->isr.recover;
     c->xfer.snap.cp = c->isr.cp;
@@ -316,12 +456,16 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
             ? bc_clamp(c->isr.kin.comd[0] / cfg->rec_rise_v, BC_R(0.0), BC_R(1.0)) : BC_R(1.0);
         rise = c->isr.cp > BC_R(0.0) ? rise * c->isr.band * cfg->rec_dh_fwd : BC_R(0.0);
         ref.h_ref = c->isr.hf[0] + rise; ref.hd_ref = c->isr.hf[1]; ref.hdd_ref = c->isr.hf[2];
-        ref.th_ref = c->isr.tf[0]; ref.thd_ref = c->isr.tf[1]; ref.thdd_ref = c->isr.tf[2];
+        ref.th_ref = c->isr.tf[0] + (BC_R(1.0) - c->isr.recover) * c->isr.th_off;
+        ref.thd_ref = c->isr.tf[1]; ref.thdd_ref = c->isr.tf[2];
         ref.lc_ref = pl->v0[0];
         ref.lc_rate = (pl->v1[0] - pl->v0[0]) / cfg->mpc.dt;
         ref.ua_ref = pl->v0[1];
         for (i = 0; i < BC_NQ; i++) ref.u_prev[i] = c->isr.tau[i];
         ref.recover = c->isr.recover;
+        ref.hdd_int = c->isr.h_int;
+        ref.load_scale = c->isr.k_load;
+        ref.foot_scale = foot_scale(c);
         BC_MARK(idqp_begin);
         bc_idqp_solve(&cfg->idqp, &cfg->model, &c->isr.kin, c->isr.q, c->isr.qd, &ref, &c->isr.qp, &c->isr.id);
         BC_MARK(idqp_end);
@@ -358,6 +502,9 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
     out->com[0] = c->isr.kin.com[0]; out->com[1] = c->isr.kin.com[1];
     out->lc = c->isr.kin.lc;
     out->grf[0] = c->isr.id.f[0]; out->grf[1] = c->isr.id.f[1];
+    out->est[0] = c->isr.w_hat; out->est[1] = c->isr.th_off;
+    out->est[2] = c->isr.h_int; out->est[3] = c->isr.k_load;
+    out->foot_scale = foot_scale(c);
     c->isr.tick_count++;
 }
 

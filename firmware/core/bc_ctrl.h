@@ -85,6 +85,36 @@ typedef struct {
      * is not left straight, which would block the bow. */
     real_t rec_dh_fwd, rec_rise_v;
     real_t rec_dh_back;      /* backward recovery lowers the height reference this far (m) */
+    /* Offset-free estimation (docs/firmware.md "Model error"). All of it runs only in
+     * BALANCE with the recovery blend at 0 (capture point inside rec_cp_lo): frozen, not
+     * integrated, while the robot recovers, so a push cannot wind it up.
+     *  - ALIP disturbance w (N m) in L_dot = m g x_c + u_a + w, by a Luenberger observer
+     *    on the measured L with both poles at -est_w_omega (rad/s); the MPC then sees
+     *    x_c + w/(m g): at rest it drives the commanded ankle torque, not the model's
+     *    x_c, to zero, and zero ankle torque is the real COM over the ankle.
+     *  - torso offset (rad): integrates the commanded hip torque over the torso's
+     *    gravity stiffness at est_th_rate (1/s): zero hip torque is the real torso COM
+     *    over the hip, upright along gravity whatever the model or the ground slope.
+     *  - height-task integral (m/s^2) at est_h_ki (1/s^3): the nominal-model height
+     *    from the joint angles reaches h_ref without a steady error.
+     *  - load scale k (real gravity torques / the model's), a least-squares fit of the
+     *    commanded torques to the model's gravity torques while the joints are quasi
+     *    static (|qd| < est_k_qd_max), low-passed at est_k_rate (1/s). The ID-QP's
+     *    dynamics and ground force use k m. Its uncertainty starts at mass_unc0 (what
+     *    the controller is told to expect before any estimate) and decays towards
+     *    mass_unc_min with the fit's own time constant; the ID-QP's CoP and friction
+     *    margins are sized from it (bc_idqp_ref_t.foot_scale). */
+    real_t qd_lpf_hz;                /* joint-velocity low-pass cut-off (Hz), 0 = off */
+    real_t est_w_omega, est_w_max;   /* rad/s; |w| clamp (N m) */
+    real_t est_w_gate;               /* innovation taken as an impulse (kg m^2/s) */
+    real_t est_th_rate, est_th_max;  /* 1/s; |offset| clamp (rad) */
+    real_t est_h_ki, est_h_max;      /* 1/s^3; |integral| clamp (m/s^2) */
+    real_t est_k_rate, est_k_qd_max; /* 1/s; rad/s */
+    real_t est_k_min, est_k_max;     /* clamp of the load scale */
+    real_t mass_unc0, mass_unc_min;  /* relative load uncertainty: prior, floor */
+    real_t est_z_omega;              /* vertical ground-force observer poles (rad/s) */
+    real_t fz_noise;                 /* relative noise of the observed ground force */
+    real_t torque_unc;               /* relative motor torque-constant uncertainty */
 } bc_ctrl_cfg_t;
 
 void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c);
@@ -116,6 +146,9 @@ typedef struct {
     real_t com[2];           /* measured COM (x, z) (m) */
     real_t lc;               /* measured L_c (kg m^2/s) */
     real_t grf[2];           /* ground force predicted by the ID-QP (N) */
+    real_t est[4];           /* estimator: w (N m), torso offset (rad), height integral
+                              * (m/s^2), load scale */
+    real_t foot_scale;       /* fraction of the controller's foot and friction in use */
 } bc_output_t;
 
 /* ISR -> MPC: the estimator's ALIP state and what the MPC task needs of this tick. */
@@ -133,8 +166,8 @@ typedef struct {
     unsigned faults;
     uint32_t rejects[BC_REJ_N];      /* counts by reason */
     uint32_t last_seq, last_t_us;    /* of the last accepted sample */
-    int have_input;
-    real_t q[BC_NQ], qd[BC_NQ];      /* last valid sample */
+    int have_input, have_qd;
+    real_t q[BC_NQ], qd[BC_NQ];      /* last valid sample, qd low-passed (qd_lpf_hz) */
     real_t h_ref, th_ref;            /* references as received */
     /* Filtered references (2nd order, critically damped, acceleration-limited), restarted
      * from the measured height and torso angle every tick outside BALANCE: a step in
@@ -149,6 +182,17 @@ typedef struct {
     real_t tau[BC_NQ];               /* last output */
     uint32_t tick_count;              /* ticks since init, wraps (unsigned: defined) */
     int fail_streak, sat_streak, fall_streak;
+    /* Offset-free estimator (bc_ctrl_cfg_t est_*). */
+    real_t L_hat;                    /* observer's L (kg m^2/s) */
+    real_t w_hat;                    /* ALIP moment disturbance (N m) */
+    real_t th_off;                   /* torso reference offset (rad) */
+    real_t h_int;                    /* height-task integral (m/s^2) */
+    real_t k_num, k_den;             /* low-passed H.tau and H.H of the load fit (N^2 m^2) */
+    real_t k_load;                   /* load scale, real / model */
+    real_t unc;                      /* prior load uncertainty left (relative) */
+    real_t pz_hat, wz_hat;           /* vertical observer: momentum (N s), f_z error (N) */
+    real_t est_t;                    /* time in BALANCE seen by it (s), capped */
+    int est_init;                    /* the observer is started from the measured L */
     bc_qp_t qp;                      /* ID-QP workspace */
     bc_idqp_out_t id;
 } bc_isr_state_t;

@@ -72,6 +72,7 @@ static void test_qp_infeasible(void) {
 static void idqp_ref(bc_idqp_ref_t *ref, const bc_kin_t *k, real_t h, real_t th, real_t ua,
                      real_t recover) {
     int i;
+    bc_idqp_ref_default(ref);
     ref->h_ref = h; ref->th_ref = th; ref->lc_ref = BC_R(0.0);
     ref->lc_rate = BC_R(0.0); ref->ua_ref = ua;
     ref->hd_ref = ref->hdd_ref = ref->thd_ref = ref->thdd_ref = BC_R(0.0);

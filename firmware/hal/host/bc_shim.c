@@ -93,6 +93,7 @@ static const struct { const char *name; int kind, offset, size; } g_out_fields[]
     BC_SHIM_FIELD(mpc_grad_norm, 'r'), BC_SHIM_FIELD(idqp_flags, 'u'),
     BC_SHIM_FIELD(idqp_iters, 'i'), BC_SHIM_FIELD(alip, 'r'), BC_SHIM_FIELD(plan, 'r'),
     BC_SHIM_FIELD(com, 'r'), BC_SHIM_FIELD(lc, 'r'), BC_SHIM_FIELD(grf, 'r'),
+    BC_SHIM_FIELD(est, 'r'), BC_SHIM_FIELD(foot_scale, 'r'),
 };
 #define BC_SHIM_NFIELDS ((int)(sizeof g_out_fields / sizeof g_out_fields[0]))
 
@@ -249,6 +250,7 @@ int bc_shim_idqp(const double *q, const double *qd, const double *refs, double *
     bc_idqp_cfg_default(&cfg);
     for (i = 0; i < BC_NQ; i++) { rq[i] = (real_t)q[i]; rqd[i] = (real_t)qd[i]; }
     bc_model_eval(&m, rq, rqd, &k);
+    bc_idqp_ref_default(&ref);
     ref.h_ref = (real_t)refs[0]; ref.th_ref = (real_t)refs[1]; ref.lc_ref = (real_t)refs[2];
     ref.hd_ref = ref.hdd_ref = ref.thd_ref = ref.thdd_ref = BC_R(0.0);
     ref.lc_rate = (real_t)refs[3]; ref.ua_ref = (real_t)refs[4];
