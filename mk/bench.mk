@@ -2,7 +2,8 @@
 #
 #   make bench        full run: C harness (both precisions) + peers + section 5.1 Monte
 #                     Carlo; writes build/bench/report.{json,md} and figures, prints the
-#                     table with the budgets. Timing is noisy: not part of `make test`.
+#                     table with the budgets; then make bench-peers (mk/peers.mk: the
+#                     embedded peers, appended to report.md). Not part of `make test`.
 #   make bench-smoke  tiny sizes, checks the tools run and the solutions agree (in make test)
 #   make bench-bin    just the two C tools, per precision, in build/bench/<prec>/
 #
@@ -31,6 +32,7 @@ bench-bin: $(foreach p,float double,$(BENCH_DIR)/$p/bench_core $(BENCH_DIR)/$p/m
 
 bench: setup core bench-bin
 	$(PY) tools/bench/run_bench.py --out $(BENCH_DIR)
+	$(MAKE) --no-print-directory bench-peers
 
 bench-smoke: setup core bench-bin
 	$(PY) -m pytest -q tests/py/test_bench.py

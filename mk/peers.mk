@@ -51,7 +51,7 @@ PEERS_M4F_LD := -nostartfiles --specs=nano.specs -T tools/peers/m4f.ld -Wl,--gc-
 
 # ---- generated and fetched code ----
 $(PEERS_GEN)/.done: tools/peers/gen_peers.py tools/peers/mpc_qp.py \
-    sim_bridge/baselines/mpc_problem.py | setup
+    sim_bridge/baselines/mpc_problem.py mk/peers.mk | setup
 	$(PY) tools/peers/gen_peers.py --out $(PEERS_GEN) --idqp-m $(PEERS_IDQP_M)
 
 $(DAQP_SRC)/.done: | setup
@@ -97,7 +97,7 @@ $(PEERS_HOST)/$6: tools/peers/$3 tools/peers/$4 tools/peers/heap.c $(PEERS_GEN)/
 endef
 peers_fdef = $(if $(filter f,$1),-DPEER_FLOAT)
 $(foreach P,$(PEERS_HORIZONS),$(foreach r,f d,$(eval $(call PEERS_HOST_OSQP,osqp_mpc$P_$r,mpc$P$r_,host_mpc.c,mpc_osqp.c,-DPEER_P=$P $(call peers_fdef,$r),mpc_osqp_P$P_$r))))
-$(foreach r,f d,$(eval $(call PEERS_HOST_OSQP,osqp_idqp_$r,idqp$r_,host_idqp.c,idqp_osqp.c,-DPEER_OSQP_M=$(PEERS_IDQP_M) $(call peers_fdef,$r),idqp_osqp_$r)))
+$(foreach r,f d,$(eval $(call PEERS_HOST_OSQP,osqp_idqp_$r,idqp$r_,host_idqp.c,idqp_osqp.c,$(call peers_fdef,$r),idqp_osqp_$r)))
 
 $(PEERS_HOST)/idqp_core: tools/peers/host_idqp.c tools/peers/idqp_core.c tools/peers/heap.c \
     $(CORE_C_ONLY) $(CORE_HDRS) $(PEERS_SRC) $(PEERS_GEN)/.done
@@ -156,7 +156,7 @@ $(eval $(call PEERS_M4F_IMAGE,$1,mpc_osqp_P$P,$(ARM_CC),$(call peers_m4f_osqp,os
 $(eval $(call PEERS_M4F_IMAGE,$1,mpc_tiny_P$P,$(ARM_CXX),$(call peers_m4f_tiny,$P),-DPEER_P=$P))\
 $(eval $(call PEERS_M4F_IMAGE,$1,mpc_null_P$P,$(ARM_CC),$(call peers_m4f_null,-DPEER_P=$P),-DPEER_P=$P)))\
 $(eval $(call PEERS_M4F_IMAGE,$1,idqp_core,$(ARM_CC),$(call peers_m4f_core,tools/peers/idqp_core.c,),))\
-$(eval $(call PEERS_M4F_IMAGE,$1,idqp_osqp,$(ARM_CC),$(call peers_m4f_osqp,osqp_idqp_f,idqpf_,-DPEER_OSQP_M=$(PEERS_IDQP_M),idqp_osqp.c),))\
+$(eval $(call PEERS_M4F_IMAGE,$1,idqp_osqp,$(ARM_CC),$(call peers_m4f_osqp,osqp_idqp_f,idqpf_,,idqp_osqp.c),))\
 $(eval $(call PEERS_M4F_IMAGE,$1,idqp_daqp,$(ARM_CC),$(peers_m4f_daqp),))\
 $(eval $(call PEERS_M4F_IMAGE,$1,idqp_null,$(ARM_CC),$(call peers_m4f_null,),))
 endef

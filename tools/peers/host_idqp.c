@@ -40,10 +40,6 @@ static int read_qps(const char *path) {
  * after the solves; the most bytes live at once. Written as "# heap c0 c1 c2 peak". */
 static unsigned long g_hc[3];
 static size_t g_hpeak;
-static void heap_mark(int i) {
-    size_t live;
-    peer_heap_stats(&g_hc[i], &live, &g_hpeak);
-}
 
 int main(int argc, char **argv) {
     const char *qps = NULL, *out = NULL;
@@ -66,9 +62,9 @@ int main(int argc, char **argv) {
     }
     bench_pin(cpu);
     n = read_qps(qps);
-    heap_mark(0);
+    peer_heap_mark(g_hc, &g_hpeak, 0);
     if (peer_qp_init() != 0) { fprintf(stderr, "init failed\n"); return 2; }
-    heap_mark(1);
+    peer_heap_mark(g_hc, &g_hpeak, 1);
     for (r = 0; r < reps; r++) {
         for (k = 0; k < n; k++) {
             preal x[3];
@@ -80,7 +76,7 @@ int main(int argc, char **argv) {
             if (r == 0) { st0[k] = st; it0[k] = it; x0[k][0] = x[0]; x0[k][1] = x[1]; x0[k][2] = x[2]; }
         }
     }
-    heap_mark(2);
+    peer_heap_mark(g_hc, &g_hpeak, 2);
     o = fopen(out, "w");
     if (!o) { fprintf(stderr, "cannot write %s\n", out); return 2; }
     fprintf(o, "# heap %lu %lu %lu %lu\n", g_hc[0], g_hc[1], g_hc[2], (unsigned long)g_hpeak);

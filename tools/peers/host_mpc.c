@@ -44,10 +44,6 @@ static int read_ticks(const char *path) {
  * after the solves; the most bytes live at once. Written as "# heap c0 c1 c2 peak". */
 static unsigned long g_hc[3];
 static size_t g_hpeak;
-static void heap_mark(int i) {
-    size_t live;
-    peer_heap_stats(&g_hc[i], &live, &g_hpeak);
-}
 
 int main(int argc, char **argv) {
     const char *ticks = NULL, *mc = NULL, *out = NULL;
@@ -78,9 +74,9 @@ int main(int argc, char **argv) {
         static int st0[MAX_TICKS], it0[MAX_TICKS];
         static float t_ns[64][MAX_TICKS];
         static preal V0[MAX_TICKS][PEER_NV];
-        heap_mark(0);
+        peer_heap_mark(g_hc, &g_hpeak, 0);
         if (peer_mpc_init(PEER_MODE_TICK) != 0) { fprintf(stderr, "init failed\n"); return 2; }
-        heap_mark(1);
+        peer_heap_mark(g_hc, &g_hpeak, 1);
         for (r = 0; r < reps; r++) {
             for (k = 0; k < n; k++) {
                 int it = 0, st;
@@ -95,7 +91,7 @@ int main(int argc, char **argv) {
                 }
             }
         }
-        heap_mark(2);
+        peer_heap_mark(g_hc, &g_hpeak, 2);
         fprintf(o, "# heap %lu %lu %lu %lu\n", g_hc[0], g_hc[1], g_hc[2], (unsigned long)g_hpeak);
         for (k = 0; k < n; k++) {
             fprintf(o, "%d %d", st0[k], it0[k]);

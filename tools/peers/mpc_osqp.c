@@ -43,7 +43,7 @@ int peer_mpc_solve(const peer_tick_t *t, preal *V, int *iters) {
         l[2 * PEER_P + 2 * k] = -t->vmax_lc;
         u[2 * PEER_P + 2 * k] = t->vmax_lc;
     }
-    osqp_update_data_vec(s, q, l, u);
+    if (osqp_update_data_vec(s, q, l, u) != 0) return -11;
     osqp_solve(s);
     for (k = 0; k < PEER_NV; k++) V[k] = s->solution->x[k];
     *iters = (int)s->info->iter;
