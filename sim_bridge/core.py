@@ -48,6 +48,8 @@ def load(precision: str = "double") -> C.CDLL:
     lib.bc_shim_output_field.argtypes = [C.c_int] + [C.POINTER(C.c_int)] * 3
     lib.bc_shim_output_field.restype = C.c_char_p
     lib.bc_shim_set.argtypes = [C.c_void_p, C.c_char_p, C.c_double]
+    lib.bc_shim_cfg_error.argtypes = [C.c_void_p]
+    lib.bc_shim_cfg_error.restype = C.c_char_p
     lib.bc_shim_rejects.argtypes = [C.c_void_p, C.c_int]
     lib.bc_shim_rejects.restype = C.c_uint
     lib.bc_shim_reset.argtypes = [C.c_void_p]
@@ -234,7 +236,8 @@ class Controller:
                                     mpc_iters_tick, {"dcm": 0, "seed": 1}[cp_form],
                                     {"zoh": 0, "euler": 1}[disc])
         if err != 0:
-            raise ValueError(f"controller init failed with error {err}")
+            raise ValueError(f"controller init failed with error {err}: "
+                             f"setting {self.cfg_error()!r} out of range")
         self._out = output_type(precision)()
         self._q = np.zeros(3)
         self._qd = np.zeros(3)
@@ -266,7 +269,15 @@ class Controller:
     def reset(self):
         self.lib.bc_shim_reset(self.mem)
 
+    def cfg_error(self) -> str:
+        """The setting that failed validation at the last init ("none" when it passed)."""
+        return self.lib.bc_shim_cfg_error(self.mem).decode()
+
     def set(self, name: str, value: float) -> None:
         """Set a named gain and re-initialise (tuning experiments)."""
-        if self.lib.bc_shim_set(self.mem, name.encode(), float(value)) != 0:
-            raise ValueError(f"unknown or invalid gain {name!r} = {value}")
+        err = self.lib.bc_shim_set(self.mem, name.encode(), float(value))
+        if err == -1:
+            raise ValueError(f"unknown gain {name!r}")
+        if err != 0:
+            raise ValueError(f"invalid gain {name!r} = {value}: setting "
+                             f"{self.cfg_error()!r} out of range (error {err})")

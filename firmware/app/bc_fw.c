@@ -250,7 +250,8 @@ int main(int argc, char **argv) {
     fw->cfg.mpc_period_ticks = fw->opt.mpc_period;
     if (fw->opt.mpc_iters > 0) fw->cfg.mpc_iters_tick = fw->opt.mpc_iters;
     if (bc_ctrl_init(&fw->ctrl, &fw->cfg) != BC_OK) {
-        fprintf(stderr, "bc_fw: controller configuration rejected\n");
+        fprintf(stderr, "bc_fw: controller configuration rejected: %s out of range\n",
+                bc_cfg_field_str(fw->ctrl.cfg_field));
         return 2;
     }
     fw->h_ref = BC_R(0.9);

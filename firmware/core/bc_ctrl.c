@@ -100,9 +100,7 @@ static void est_reset(bc_ctrl_t *c) {
 int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
     int i, n;
     if (!c || !cfg) return BC_ERR_ARG;
-    if (cfg->mpc_period_ticks < 1 || cfg->mpc_iters_tick < 1 || cfg->tick_us == 0u
-        || cfg->mpc.max_iter_cold < 1)
-        return BC_ERR_CONFIG;
+    if (bc_ctrl_cfg_validate(cfg, &c->cfg_field) != BC_OK) return BC_ERR_CONFIG;
     c->cfg = cfg;
     c->isr.mode = BC_MODE_INIT;
     c->isr.faults = 0u;

@@ -51,7 +51,11 @@ typedef struct {
     bc_idqp_cfg_t idqp;
     uint32_t tick_us;        /* control period (us), 1000 */
     int mpc_period_ticks;    /* re-solve the MPC every N ticks (>= 1) */
-    int mpc_iters_tick;      /* Newton/NGD steps per warm-started solve */
+    /* Newton/NGD steps per MPC solve, warm or cold (after a reset, BALANCE entry or an
+     * infeasible warm start): the closed loop's only cap, 1..BC_CTRL_ITERS_MAX, so the
+     * WCET is this times one iteration plus the rest. cfg.mpc.max_iter and
+     * max_iter_cold are not read here (they are bc_mpc_solve's callers' caps). */
+    int mpc_iters_tick;
     real_t q_abs_max;        /* |q| above this is out of range (rad) */
     real_t qd_abs_max;       /* |qd| above this is out of range (rad/s) */
     real_t h_ref_min, h_ref_max; /* accepted COM height references (m) */
@@ -118,6 +122,72 @@ typedef struct {
 } bc_ctrl_cfg_t;
 
 void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c);
+
+/* Caps of the loop counts that the WCET bound was measured with (docs/firmware.md,
+ * "Settings"): a configuration beyond them does not validate. A build that raises one
+ * must re-measure (make wcet). */
+#ifndef BC_CTRL_ITERS_MAX
+#define BC_CTRL_ITERS_MAX 2                /* mpc_iters_tick */
+#endif
+#ifndef BC_CTRL_LS_MAX
+#define BC_CTRL_LS_MAX 12                  /* mpc.ls_max (a cold solve's line search) */
+#endif
+#ifndef BC_CTRL_LS_WARM_MAX
+#define BC_CTRL_LS_WARM_MAX 4              /* mpc.ls_max_warm */
+#endif
+#ifndef BC_CTRL_QP_ITER_MAX
+#define BC_CTRL_QP_ITER_MAX (2 * BC_QP_MMAX) /* idqp.max_iter */
+#endif
+
+/* The settings bc_ctrl_cfg_validate checks, each with its name for the report. */
+#define BC_CFG_FIELDS(X) \
+    X(NONE, "none") X(MODEL_LEN, "model.len") X(MODEL_MASS, "model.mass") \
+    X(MODEL_INERTIA, "model.inertia") X(MODEL_G, "model.g") \
+    X(MPC_HORIZON, "mpc.horizon") X(MPC_DT, "mpc.dt") X(MPC_W_S, "mpc.w_s") \
+    X(MPC_W_D, "mpc.w_d") X(MPC_W_V2, "mpc.w_v2") X(MPC_W_CP, "mpc.w_cp") \
+    X(MPC_D_MAX, "mpc.d_max") X(MPC_LC_MAX, "mpc.lc_max") X(MPC_CP_FORM, "mpc.cp_form") \
+    X(MPC_DISC, "mpc.disc") X(MPC_SOLVER, "mpc.solver") X(MPC_EPS_COST, "mpc.eps_cost") \
+    X(MPC_EPS_GRAD, "mpc.eps_grad") X(MPC_EPS_STEP, "mpc.eps_step") \
+    X(MPC_LS_BETA, "mpc.ls_beta") X(MPC_LS_C1, "mpc.ls_c1") X(MPC_LS_MAX, "mpc.ls_max") \
+    X(MPC_LS_MAX_WARM, "mpc.ls_max_warm") X(MPC_FTB_TAU, "mpc.ftb_tau") \
+    X(MPC_NGD_ALPHA0, "mpc.ngd_alpha0") X(MPC_LM_LAMBDA, "mpc.lm_lambda") \
+    X(MPC_RELAX_MARGIN, "mpc.relax_margin") X(MPC_GUESS_CLIP, "mpc.guess_clip") \
+    X(IDQP_GAINS, "idqp.kp_h/kd_h/kp_t/kd_t/k_l") \
+    X(IDQP_WEIGHTS, "idqp.w_h/w_t/w_l/w_ua/w_t_rec/w_l_rec/w_ua_rec") \
+    X(IDQP_UA_FZ_REC, "idqp.ua_fz_rec") X(IDQP_W_DU, "idqp.w_du") \
+    X(IDQP_TAU_MAX, "idqp.tau_max") X(IDQP_MU, "idqp.mu") X(IDQP_D_FOOT, "idqp.d_foot") \
+    X(IDQP_FZ_MIN, "idqp.fz_min") X(IDQP_Q_LIMITS, "idqp.q_min/q_max") \
+    X(IDQP_Q_MARGIN, "idqp.q_margin") X(IDQP_T_STOP, "idqp.t_stop") \
+    X(IDQP_MAX_ITER, "idqp.max_iter") \
+    X(TICK_US, "tick_us") X(MPC_PERIOD_TICKS, "mpc_period_ticks") \
+    X(MPC_ITERS_TICK, "mpc_iters_tick") X(Q_ABS_MAX, "q_abs_max") \
+    X(QD_ABS_MAX, "qd_abs_max") X(H_REF_MIN, "h_ref_min") X(H_REF_MAX, "h_ref_max") \
+    X(TH_REF_TOL, "th_ref_tol") X(WATCHDOG_US, "watchdog_us") \
+    X(SOLVER_FAIL_MAX, "solver_fail_max") X(SAT_TICKS_MAX, "sat_ticks_max") \
+    X(FALL_TICKS_MAX, "fall_ticks_max") X(FALL_CP_MAX, "fall_cp_max") \
+    X(KD_DAMP, "kd_damp") X(REF_OMEGA, "ref_omega") X(REF_TH_OMEGA, "ref_th_omega") \
+    X(REF_ACC_MAX, "ref_acc_max") X(REF_TH_ACC_MAX, "ref_th_acc_max") \
+    X(MPC_Z_TOL, "mpc_z_tol") X(REC_CP_LO, "rec_cp_lo") X(REC_CP_HI, "rec_cp_hi") \
+    X(REC_RELEASE_S, "rec_release_s") X(REC_LC_MAX_FWD, "rec_lc_max_fwd") \
+    X(REC_LC_MAX_BACK, "rec_lc_max_back") X(REC_DH_FWD, "rec_dh_fwd") \
+    X(REC_RISE_V, "rec_rise_v") X(REC_DH_BACK, "rec_dh_back") X(QD_LPF_HZ, "qd_lpf_hz") \
+    X(EST_W_OMEGA, "est_w_omega") X(EST_W_MAX, "est_w_max") X(EST_W_GATE, "est_w_gate") \
+    X(EST_TH_RATE, "est_th_rate") X(EST_TH_MAX, "est_th_max") X(EST_H_KI, "est_h_ki") \
+    X(EST_H_MAX, "est_h_max") X(EST_K_RATE, "est_k_rate") X(EST_K_QD_MAX, "est_k_qd_max") \
+    X(EST_K_MIN, "est_k_min") X(EST_K_MAX, "est_k_max") X(MASS_UNC0, "mass_unc0") \
+    X(MASS_UNC_MIN, "mass_unc_min") X(EST_Z_OMEGA, "est_z_omega") X(FZ_NOISE, "fz_noise") \
+    X(TORQUE_UNC, "torque_unc")
+#define BC_CFG_ENUM_(id, name) BC_CFG_##id,
+typedef enum { BC_CFG_FIELDS(BC_CFG_ENUM_) BC_CFG_N } bc_cfg_field_t;
+#undef BC_CFG_ENUM_
+
+/* Checks every setting that bounds a loop, divides or must keep a matrix definite against
+ * its documented range (docs/firmware.md, "Settings"), in the spirit of OSQP's
+ * validate_settings. Returns BC_OK, BC_ERR_ARG (cfg NULL) or BC_ERR_CONFIG with the first
+ * bad field in *field (bc_cfg_field_t; field may be NULL). */
+int bc_ctrl_cfg_validate(const bc_ctrl_cfg_t *cfg, int *field);
+/* The name of a bc_cfg_field_t, as in the struct ("mpc.ls_max"); "?" outside the table. */
+const char *bc_cfg_field_str(int field);
 
 typedef struct {
     uint32_t seq;            /* +1 per new sample */
@@ -220,12 +290,14 @@ typedef struct {
  * masked (or before it is enabled) and the MPC task not running. */
 typedef struct {
     const bc_ctrl_cfg_t *cfg;
+    int cfg_field;                   /* bc_cfg_field_t that failed validation, or NONE */
     bc_isr_state_t isr;
     bc_task_state_t task;
     bc_xfer_t xfer;
 } bc_ctrl_t;
 
-/* cfg must outlive ctrl (it may live in flash). Returns BC_OK or BC_ERR_CONFIG. */
+/* cfg must outlive ctrl (it may live in flash). Validates cfg first (bc_ctrl_cfg_validate,
+ * the bad field in ctrl->cfg_field). Returns BC_OK, BC_ERR_ARG or BC_ERR_CONFIG. */
 int bc_ctrl_init(bc_ctrl_t *ctrl, const bc_ctrl_cfg_t *cfg);
 /* Whole tick: estimator, MPC when due, ID-QP, safety. */
 void bc_ctrl_step(bc_ctrl_t *ctrl, const bc_input_t *in, bc_output_t *out);

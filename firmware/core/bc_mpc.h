@@ -37,6 +37,9 @@ typedef struct {
     bc_cp_form_t cp_form;  /* capture barrier: DCM (default) or seed form */
     bc_disc_t disc;        /* ZOH (default) or modified Euler */
     bc_solver_t solver;    /* Newton (default) or gradient descent */
+    /* Caps for bc_mpc_solve's direct callers (bench, Monte Carlo, tests), which pass one
+     * as its max_iter; bc_mpc_solve reads neither, and the closed loop uses
+     * bc_ctrl_cfg_t.mpc_iters_tick for warm and cold solves alike. */
     int max_iter;          /* iteration cap of a warm-started solve */
     int max_iter_cold;     /* iteration cap of a cold (feedback-rollout) solve */
     real_t eps_cost;       /* zero-cost break */

@@ -1,3 +1,4 @@
+#include <string.h>
 #include "bc_test.h"
 #include "bc_ctrl.h"
 
@@ -220,9 +221,126 @@ static void test_recovery_rise(void) {
     }
 }
 
+/* bc_ctrl_cfg_validate: the defaults pass; each bad setting gives BC_ERR_CONFIG naming its
+ * field, and bc_ctrl_init refuses it with the same field. */
+static int cfg_rejects(const char *what, int id, const char *name) {
+    int f = -1, ok;
+    ok = bc_ctrl_cfg_validate(&cfg, &f) == BC_ERR_CONFIG && f == id
+         && bc_ctrl_init(&ctrl, &cfg) == BC_ERR_CONFIG && ctrl.cfg_field == id
+         && strcmp(bc_cfg_field_str(id), name) == 0;
+    if (!ok) printf("  config case %s: field %d (%s), expected %s\n", what, f,
+                    bc_cfg_field_str(f), name);
+    return ok;
+}
+#define BC_BAD_CFG(stmt, id, name) do { bc_ctrl_cfg_default(&cfg); stmt; \
+    BC_CHECK(cfg_rejects(#stmt, BC_CFG_##id, name)); } while (0)
+
+static void test_cfg_validate(void) {
+    volatile real_t zero = BC_R(0.0);
+    real_t nan = zero / zero;
+    int f = -1, i, j;
+    bc_ctrl_cfg_default(&cfg);
+    BC_CHECK(bc_ctrl_cfg_validate(&cfg, &f) == BC_OK && f == BC_CFG_NONE);
+    BC_CHECK(bc_ctrl_cfg_validate(&cfg, NULL) == BC_OK);
+    BC_CHECK(bc_ctrl_cfg_validate(NULL, &f) == BC_ERR_ARG);
+    BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK && ctrl.cfg_field == BC_CFG_NONE);
+    /* the string table: one distinct, non-empty name per field */
+    for (i = 0; i < BC_CFG_N; i++) {
+        BC_CHECK(bc_cfg_field_str(i)[0] != '\0' && strcmp(bc_cfg_field_str(i), "?") != 0);
+        for (j = 0; j < i; j++) BC_CHECK(strcmp(bc_cfg_field_str(i), bc_cfg_field_str(j)) != 0);
+    }
+    BC_CHECK(strcmp(bc_cfg_field_str(BC_CFG_N), "?") == 0 && strcmp(bc_cfg_field_str(-1), "?") == 0);
+    /* loop bounds: the caps the WCET bound assumes */
+    BC_BAD_CFG(cfg.mpc.ls_max = 0, MPC_LS_MAX, "mpc.ls_max");
+    BC_BAD_CFG(cfg.mpc.ls_max = BC_CTRL_LS_MAX + 1, MPC_LS_MAX, "mpc.ls_max");
+    BC_BAD_CFG(cfg.mpc.ls_max_warm = 0, MPC_LS_MAX_WARM, "mpc.ls_max_warm");
+    BC_BAD_CFG(cfg.mpc.ls_max_warm = BC_CTRL_LS_WARM_MAX + 1, MPC_LS_MAX_WARM, "mpc.ls_max_warm");
+    BC_BAD_CFG(cfg.idqp.max_iter = 0, IDQP_MAX_ITER, "idqp.max_iter");
+    BC_BAD_CFG(cfg.idqp.max_iter = BC_CTRL_QP_ITER_MAX + 1, IDQP_MAX_ITER, "idqp.max_iter");
+    BC_BAD_CFG(cfg.mpc_iters_tick = 0, MPC_ITERS_TICK, "mpc_iters_tick");
+    BC_BAD_CFG(cfg.mpc_iters_tick = BC_CTRL_ITERS_MAX + 1, MPC_ITERS_TICK, "mpc_iters_tick");
+    BC_BAD_CFG(cfg.mpc.horizon = 0, MPC_HORIZON, "mpc.horizon");
+    BC_BAD_CFG(cfg.mpc.horizon = BC_P_MAX + 1, MPC_HORIZON, "mpc.horizon");
+    BC_BAD_CFG(cfg.mpc_period_ticks = 0, MPC_PERIOD_TICKS, "mpc_period_ticks");
+    BC_BAD_CFG(cfg.tick_us = 0u, TICK_US, "tick_us");
+    BC_BAD_CFG(cfg.mpc.dt = BC_R(0.2), MPC_DT, "mpc.dt");   /* 200 solves > the ring */
+    BC_BAD_CFG(cfg.solver_fail_max = 0, SOLVER_FAIL_MAX, "solver_fail_max");
+    BC_BAD_CFG(cfg.fall_ticks_max = 0, FALL_TICKS_MAX, "fall_ticks_max");
+    BC_BAD_CFG(cfg.watchdog_us = cfg.tick_us - 1u, WATCHDOG_US, "watchdog_us");
+    /* divisions and definiteness */
+    BC_BAD_CFG(cfg.mpc.relax_margin = BC_R(0.0), MPC_RELAX_MARGIN, "mpc.relax_margin");
+    BC_BAD_CFG(cfg.mpc.relax_margin = BC_R(1.0), MPC_RELAX_MARGIN, "mpc.relax_margin");
+    BC_BAD_CFG(cfg.idqp.w_du = BC_R(0.0), IDQP_W_DU, "idqp.w_du");
+    BC_BAD_CFG(cfg.idqp.w_du = nan, IDQP_W_DU, "idqp.w_du");
+    BC_BAD_CFG(cfg.rec_cp_hi = cfg.rec_cp_lo, REC_CP_HI, "rec_cp_hi");
+    BC_BAD_CFG(cfg.rec_release_s = BC_R(0.0), REC_RELEASE_S, "rec_release_s");
+    BC_BAD_CFG(cfg.h_ref_max = cfg.h_ref_min, H_REF_MAX, "h_ref_max");
+    BC_BAD_CFG(cfg.h_ref_min = BC_R(0.1), H_REF_MIN, "h_ref_min");
+    BC_BAD_CFG(cfg.mpc.w_v2 = BC_R(0.0), MPC_W_V2, "mpc.w_v2");
+    BC_BAD_CFG(cfg.mpc.w_cp = BC_R(-1.0), MPC_W_CP, "mpc.w_cp");
+    BC_BAD_CFG(cfg.mpc.w_s[1] = BC_R(-1.0), MPC_W_S, "mpc.w_s");
+    BC_BAD_CFG(cfg.mpc.lm_lambda = BC_R(0.0), MPC_LM_LAMBDA, "mpc.lm_lambda");
+    BC_BAD_CFG(cfg.idqp.w_ua_rec = BC_R(-1.0), IDQP_WEIGHTS,
+               "idqp.w_h/w_t/w_l/w_ua/w_t_rec/w_l_rec/w_ua_rec");
+    BC_BAD_CFG(cfg.idqp.t_stop = BC_R(0.0), IDQP_T_STOP, "idqp.t_stop");
+    BC_BAD_CFG(cfg.model.mass[2] = BC_R(0.0), MODEL_MASS, "model.mass");
+    /* the offset-free estimator */
+    BC_BAD_CFG(cfg.qd_lpf_hz = BC_R(-1.0), QD_LPF_HZ, "qd_lpf_hz");
+    BC_BAD_CFG(cfg.qd_lpf_hz = BC_R(600.0), QD_LPF_HZ, "qd_lpf_hz");   /* past Nyquist */
+    BC_BAD_CFG(cfg.est_w_omega = BC_R(0.0), EST_W_OMEGA, "est_w_omega");
+    BC_BAD_CFG(cfg.est_w_max = BC_R(-1.0), EST_W_MAX, "est_w_max");
+    BC_BAD_CFG(cfg.est_w_gate = BC_R(0.0), EST_W_GATE, "est_w_gate");
+    BC_BAD_CFG(cfg.est_th_rate = BC_R(-1.0), EST_TH_RATE, "est_th_rate");
+    BC_BAD_CFG(cfg.est_th_max = nan, EST_TH_MAX, "est_th_max");
+    BC_BAD_CFG(cfg.est_h_ki = BC_R(-1.0), EST_H_KI, "est_h_ki");
+    BC_BAD_CFG(cfg.est_h_max = BC_R(-1.0), EST_H_MAX, "est_h_max");
+    BC_BAD_CFG(cfg.est_k_rate = BC_R(2000.0), EST_K_RATE, "est_k_rate");   /* a = dt k > 1 */
+    BC_BAD_CFG(cfg.est_k_qd_max = BC_R(0.0), EST_K_QD_MAX, "est_k_qd_max");
+    BC_BAD_CFG(cfg.est_k_min = BC_R(0.0), EST_K_MIN, "est_k_min");
+    BC_BAD_CFG(cfg.est_k_max = cfg.est_k_min, EST_K_MAX, "est_k_max");
+    BC_BAD_CFG(cfg.mass_unc0 = BC_R(1.0), MASS_UNC0, "mass_unc0");
+    BC_BAD_CFG(cfg.mass_unc_min = cfg.mass_unc0 + BC_R(0.01), MASS_UNC_MIN, "mass_unc_min");
+    BC_BAD_CFG(cfg.est_z_omega = BC_R(0.0), EST_Z_OMEGA, "est_z_omega");
+    BC_BAD_CFG(cfg.fz_noise = BC_R(1.0), FZ_NOISE, "fz_noise");
+    BC_BAD_CFG(cfg.torque_unc = BC_R(-0.1), TORQUE_UNC, "torque_unc");
+}
+
+/* The closed loop has one MPC iteration cap, mpc_iters_tick, for warm and cold solves:
+ * cfg.mpc.max_iter and max_iter_cold belong to bc_mpc_solve's direct callers and change
+ * nothing here (the same torques, bit for bit, with both at 0 or at 1000). */
+static void test_closed_loop_caps(void) {
+    static bc_ctrl_cfg_t cfg2;
+    static bc_ctrl_t ctrl2;
+    bc_input_t in;
+    bc_output_t o, o2;
+    real_t q[3];
+    uint32_t s;
+    int k, v, same = 1, cold = 0;
+    for (v = 0; v < 2; v++) {
+        bc_ctrl_cfg_default(&cfg);
+        cfg2 = cfg;
+        cfg2.mpc.max_iter = cfg2.mpc.max_iter_cold = v ? 1000 : 0;
+        BC_CHECK(bc_model_stance(&cfg.model, BC_R(0.9), q) == BC_OK);
+        q[0] -= BC_R(0.13);   /* a hard start: recovery, L_c bound widened, cold solves */
+        BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
+        BC_CHECK(bc_ctrl_init(&ctrl2, &cfg2) == BC_OK);
+        for (s = 1u, k = 0; k < 60; k++, s++) {
+            make_input(&in, s, q);
+            bc_ctrl_step(&ctrl, &in, &o);
+            bc_ctrl_step(&ctrl2, &in, &o2);
+            same &= memcmp(o.tau, o2.tau, sizeof o.tau) == 0 && o.mpc_iters == o2.mpc_iters;
+            cold += (o.mpc_flags & BC_MPC_F_COLD) != 0u;
+            BC_CHECK(o.mpc_iters <= cfg.mpc_iters_tick);
+        }
+    }
+    BC_CHECK(same);
+    BC_CHECK(cold > 0);   /* the cold solves were among them */
+}
+
 const bc_test_case_t bc_tests_ctrl[] = {
     {"recovery_blend", test_recovery_blend}, {"recovery_squat", test_recovery_squat},
     {"recovery_rise", test_recovery_rise},
     {"mode_machine", test_mode_machine}, {"faults_config", test_faults_config},
-    {"split_handoff", test_split_handoff} };
-const int bc_tests_ctrl_count = 6;
+    {"split_handoff", test_split_handoff}, {"cfg_validate", test_cfg_validate},
+    {"closed_loop_caps", test_closed_loop_caps} };
+const int bc_tests_ctrl_count = (int)(sizeof bc_tests_ctrl / sizeof bc_tests_ctrl[0]);

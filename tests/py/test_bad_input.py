@@ -153,6 +153,23 @@ def test_watchdog(prec: str) -> None:
     assert o["mode"] == MODE_BALANCE and o["faults"] == 0, o
 
 
+@pytest.mark.parametrize("prec", PRECISIONS)
+@pytest.mark.parametrize("gain,value,field", [
+    ("w_du", 0.0, "idqp.w_du"),              # G singular
+    ("rec_cp_hi", 0.06, "rec_cp_hi"),        # = rec_cp_lo: the band divides by 0
+    ("iters", 3, "mpc_iters_tick"),          # beyond the WCET's cap
+    ("w_ua_rec", -1.0, "idqp.w_h/w_t/w_l/w_ua/w_t_rec/w_l_rec/w_ua_rec"),
+    ("rec_release_s", math.nan, "rec_release_s"),
+])
+def test_bad_setting_names_its_field(prec: str, gain: str, value: float, field: str) -> None:
+    """bc_ctrl_cfg_validate through the binding: the error names the setting."""
+    c = core.Controller(prec)
+    assert c.cfg_error() == "none"
+    with pytest.raises(ValueError, match=f"setting '{field}' out of range"):
+        c.set(gain, value)
+    assert c.cfg_error() == field
+
+
 def test_wraparound_is_not_a_fault() -> None:
     """seq and t_us are uint32 and wrap: crossing 2^32 is a normal advance."""
     f = Feed("double")

@@ -36,6 +36,11 @@ int bc_shim_init(void *mem, int solver, int horizon, int period, int iters, int 
     return bc_ctrl_init(&s->ctrl, &s->cfg);
 }
 
+/* The setting that failed validation at the last init (bc_cfg_field_str), "none" if none. */
+const char *bc_shim_cfg_error(void *mem) {
+    return bc_cfg_field_str(((bc_shim_t *)mem)->ctrl.cfg_field);
+}
+
 /* Tuning hook for experiments: set a named gain, then re-init. Returns 0 if known. */
 int bc_shim_set(void *mem, const char *name, double value) {
     bc_shim_t *s = (bc_shim_t *)mem;
