@@ -96,8 +96,12 @@ $(PEERS_HOST)/$6: tools/peers/$3 tools/peers/$4 tools/peers/heap.c $(PEERS_GEN)/
 	  -o $$@ -lm $(PEERS_WRAP)
 endef
 peers_fdef = $(if $(filter f,$1),-DPEER_FLOAT)
-$(foreach P,$(PEERS_HORIZONS),$(foreach r,f d,$(eval $(call PEERS_HOST_OSQP,osqp_mpc$P_$r,mpc$P$r_,host_mpc.c,mpc_osqp.c,-DPEER_P=$P $(call peers_fdef,$r),mpc_osqp_P$P_$r))))
-$(foreach r,f d,$(eval $(call PEERS_HOST_OSQP,osqp_idqp_$r,idqp$r_,host_idqp.c,idqp_osqp.c,$(call peers_fdef,$r),idqp_osqp_$r)))
+# ($3 stripped: a call may break its line before it)
+peers_host_osqp = $(eval $(call PEERS_HOST_OSQP,$1,$2,$(strip $3),$4,$5,$6))
+$(foreach P,$(PEERS_HORIZONS),$(foreach r,f d,$(call peers_host_osqp,osqp_mpc$P_$r,mpc$P$r_,\
+  host_mpc.c,mpc_osqp.c,-DPEER_P=$P $(call peers_fdef,$r),mpc_osqp_P$P_$r)))
+$(foreach r,f d,$(call peers_host_osqp,osqp_idqp_$r,idqp$r_,host_idqp.c,idqp_osqp.c,\
+  $(call peers_fdef,$r),idqp_osqp_$r))
 
 $(PEERS_HOST)/idqp_core: tools/peers/host_idqp.c tools/peers/idqp_core.c tools/peers/heap.c \
     $(CORE_C_ONLY) $(CORE_HDRS) $(PEERS_SRC) $(PEERS_GEN)/.done
@@ -148,17 +152,21 @@ peers_m4f_daqp = $(CC_EACH) $$@.o.d $(PEERS_M4F_CC) -std=c99 -w $(PEERS_M4F_OPT)
   -I$(DAQP_SRC)/include -- tools/peers/idqp_daqp.c
 peers_m4f_null = $(CC_EACH) $$@.o.d $(PEERS_M4F_CC) $(PEERS_M4F_CFLAGS) $1 -- tools/peers/mpc_null.c
 
-# $1: data folder name under build/peers (data, data-quick)
+# $1: data folder name under build/peers (data, data-quick); the image name is stripped,
+# so that calls may break lines
+peers_img = $(eval $(call PEERS_M4F_IMAGE,$1,$(strip $2),$3,$4,$5))
 define PEERS_M4F_SET
 $(foreach P,$(PEERS_HORIZONS),\
-$(eval $(call PEERS_M4F_IMAGE,$1,mpc_core_P$P,$(ARM_CC),$(call peers_m4f_core,tools/peers/mpc_core.c,-DPEER_P=$P),-DPEER_P=$P))\
-$(eval $(call PEERS_M4F_IMAGE,$1,mpc_osqp_P$P,$(ARM_CC),$(call peers_m4f_osqp,osqp_mpc$P_f,mpc$Pf_,-DPEER_P=$P,mpc_osqp.c),-DPEER_P=$P))\
-$(eval $(call PEERS_M4F_IMAGE,$1,mpc_tiny_P$P,$(ARM_CXX),$(call peers_m4f_tiny,$P),-DPEER_P=$P))\
-$(eval $(call PEERS_M4F_IMAGE,$1,mpc_null_P$P,$(ARM_CC),$(call peers_m4f_null,-DPEER_P=$P),-DPEER_P=$P)))\
-$(eval $(call PEERS_M4F_IMAGE,$1,idqp_core,$(ARM_CC),$(call peers_m4f_core,tools/peers/idqp_core.c,),))\
-$(eval $(call PEERS_M4F_IMAGE,$1,idqp_osqp,$(ARM_CC),$(call peers_m4f_osqp,osqp_idqp_f,idqpf_,,idqp_osqp.c),))\
-$(eval $(call PEERS_M4F_IMAGE,$1,idqp_daqp,$(ARM_CC),$(peers_m4f_daqp),))\
-$(eval $(call PEERS_M4F_IMAGE,$1,idqp_null,$(ARM_CC),$(call peers_m4f_null,),))
+$(call peers_img,$1,mpc_core_P$P,$(ARM_CC),\
+  $(call peers_m4f_core,tools/peers/mpc_core.c,-DPEER_P=$P),-DPEER_P=$P)\
+$(call peers_img,$1,mpc_osqp_P$P,$(ARM_CC),\
+  $(call peers_m4f_osqp,osqp_mpc$P_f,mpc$Pf_,-DPEER_P=$P,mpc_osqp.c),-DPEER_P=$P)\
+$(call peers_img,$1,mpc_tiny_P$P,$(ARM_CXX),$(call peers_m4f_tiny,$P),-DPEER_P=$P)\
+$(call peers_img,$1,mpc_null_P$P,$(ARM_CC),$(call peers_m4f_null,-DPEER_P=$P),-DPEER_P=$P))\
+$(call peers_img,$1,idqp_core,$(ARM_CC),$(call peers_m4f_core,tools/peers/idqp_core.c,),)\
+$(call peers_img,$1,idqp_osqp,$(ARM_CC),$(call peers_m4f_osqp,osqp_idqp_f,idqpf_,,idqp_osqp.c),)\
+$(call peers_img,$1,idqp_daqp,$(ARM_CC),$(peers_m4f_daqp),)\
+$(call peers_img,$1,idqp_null,$(ARM_CC),$(call peers_m4f_null,),)
 endef
 peers_m4f_elfs = $(addprefix $(PEERS_M4F)/$1/,$(addsuffix .elf,idqp_core idqp_osqp idqp_daqp \
   idqp_null $(foreach P,$(PEERS_HORIZONS),mpc_core_P$P mpc_osqp_P$P mpc_tiny_P$P mpc_null_P$P)))
@@ -182,7 +190,8 @@ peers-m4f: $(call peers_m4f_elfs,data)
 peers-bin: peers-host peers-m4f
 
 # The full run always runs again (timing), and publishes into build/bench/.
-bench-peers: $(PEERS_HOST_BINS) $(call peers_m4f_elfs,data) $(PEERS)/data/.data $(QEMU_PLUGIN) | setup
+bench-peers: $(PEERS_HOST_BINS) $(call peers_m4f_elfs,data) $(PEERS)/data/.data \
+    $(QEMU_PLUGIN) | setup
 	$(PY) tools/peers/run_peers.py run --data $(PEERS)/data --bin $(PEERS_HOST) \
 	  --m4f $(PEERS_M4F)/data --plugin $(QEMU_PLUGIN) --publish $(BUILD)/bench
 

@@ -11,7 +11,8 @@ APT_PKGS="build-essential pkg-config clang libclang-rt-14-dev libfuzzer-14-dev \
  gcc-arm-none-eabi binutils-arm-none-eabi libnewlib-arm-none-eabi picolibc-arm-none-eabi \
  qemu-system-arm qemu-system-x86 busybox-static can-utils iproute2 \
  libmujoco-dev liblcm-dev liblcm-bin libglib2.0-dev \
- ffmpeg libosmesa6 libegl1 libgl1 libglx-mesa0 cpio kmod libstdc++-arm-none-eabi-newlib"
+ ffmpeg libosmesa6 libegl1 libgl1 libglx-mesa0 cpio kmod \
+ libstdc++-arm-none-eabi-newlib cmake ninja-build"
 
 need_apt=0
 for p in $APT_PKGS; do

@@ -97,10 +97,15 @@ def test_agreement_with_reference(rep):
     assert q["core"]["max_solution_diff"] < 1e-6
     assert q["daqp"]["max_solution_diff"] < 1e-6
     assert q["core"]["solved_frac"] == 1.0 and q["daqp"]["solved_frac"] == 1.0
+    # float32 on the M4F: the same answers to single-precision round-off (x in rad/s^2)
+    assert q["core"]["max_solution_diff_m4f"] < 1e-2
+    assert q["daqp"]["max_solution_diff_m4f"] < 1e-2
     for P in (10, 20):
         o = rep["mpc"][f"P{P}"]["osqp"]
         assert o["solved_frac"] > 0.99
         assert o["max_v0_diff"] < 0.5
+        # its float32 build on the M4F (the transient ticks) lands about as near
+        assert o["max_solution_diff_m4f"] < 2 * o["max_solution_diff"] + 0.5
         assert np.isfinite(rep["mpc"][f"P{P}"]["tinympc"]["max_solution_diff"])
 
 

@@ -56,3 +56,14 @@ void *__wrap_realloc(void *q, size_t n) {
 void peer_heap_stats(unsigned long *calls, size_t *live, size_t *peak) {
     *calls = g_calls; *live = g_live; *peak = g_peak;
 }
+
+static unsigned long g_marks[3];
+
+void peer_heap_mark(int i) {
+    if (i >= 0 && i < 3) g_marks[i] = g_calls;
+}
+
+void peer_heap_marks(unsigned long c[3], size_t *peak) {
+    c[0] = g_marks[0]; c[1] = g_marks[1]; c[2] = g_marks[2];
+    *peak = g_peak;
+}

@@ -36,11 +36,6 @@ static int read_qps(const char *path) {
     return n;
 }
 
-/* Heap use: allocations before the solver's init (static constructors), after it, and
- * after the solves; the most bytes live at once. Written as "# heap c0 c1 c2 peak". */
-static unsigned long g_hc[3];
-static size_t g_hpeak;
-
 int main(int argc, char **argv) {
     const char *qps = NULL, *out = NULL;
     int reps = 3, cpu = -1, i, k, r, n;
@@ -62,9 +57,9 @@ int main(int argc, char **argv) {
     }
     bench_pin(cpu);
     n = read_qps(qps);
-    peer_heap_mark(g_hc, &g_hpeak, 0);
+    peer_heap_mark(0);
     if (peer_qp_init() != 0) { fprintf(stderr, "init failed\n"); return 2; }
-    peer_heap_mark(g_hc, &g_hpeak, 1);
+    peer_heap_mark(1);
     for (r = 0; r < reps; r++) {
         for (k = 0; k < n; k++) {
             preal x[3];
@@ -73,13 +68,16 @@ int main(int argc, char **argv) {
             st = peer_qp_solve(&g_q[k], x, &it);
             t1 = bench_now_ns();
             t_ns[r][k] = (float)(t1 - t0);
-            if (r == 0) { st0[k] = st; it0[k] = it; x0[k][0] = x[0]; x0[k][1] = x[1]; x0[k][2] = x[2]; }
+            if (r == 0) {
+                st0[k] = st; it0[k] = it;
+                x0[k][0] = x[0]; x0[k][1] = x[1]; x0[k][2] = x[2];
+            }
         }
     }
-    peer_heap_mark(g_hc, &g_hpeak, 2);
+    peer_heap_mark(2);
     o = fopen(out, "w");
     if (!o) { fprintf(stderr, "cannot write %s\n", out); return 2; }
-    fprintf(o, "# heap %lu %lu %lu %lu\n", g_hc[0], g_hc[1], g_hc[2], (unsigned long)g_hpeak);
+    peer_heap_line(o);
     for (k = 0; k < n; k++) {
         fprintf(o, "%d %d", st0[k], it0[k]);
         for (r = 0; r < reps; r++) fprintf(o, " %.0f", (double)t_ns[r][k]);

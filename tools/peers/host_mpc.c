@@ -40,11 +40,6 @@ static int read_ticks(const char *path) {
     return n;
 }
 
-/* Heap use: allocations before the solver's init (static constructors), after it, and
- * after the solves; the most bytes live at once. Written as "# heap c0 c1 c2 peak". */
-static unsigned long g_hc[3];
-static size_t g_hpeak;
-
 int main(int argc, char **argv) {
     const char *ticks = NULL, *mc = NULL, *out = NULL;
     int reps = 3, windows = 100, cpu = -1, i, k, r;
@@ -74,9 +69,9 @@ int main(int argc, char **argv) {
         static int st0[MAX_TICKS], it0[MAX_TICKS];
         static float t_ns[64][MAX_TICKS];
         static preal V0[MAX_TICKS][PEER_NV];
-        peer_heap_mark(g_hc, &g_hpeak, 0);
+        peer_heap_mark(0);
         if (peer_mpc_init(PEER_MODE_TICK) != 0) { fprintf(stderr, "init failed\n"); return 2; }
-        peer_heap_mark(g_hc, &g_hpeak, 1);
+        peer_heap_mark(1);
         for (r = 0; r < reps; r++) {
             for (k = 0; k < n; k++) {
                 int it = 0, st;
@@ -91,8 +86,8 @@ int main(int argc, char **argv) {
                 }
             }
         }
-        peer_heap_mark(g_hc, &g_hpeak, 2);
-        fprintf(o, "# heap %lu %lu %lu %lu\n", g_hc[0], g_hc[1], g_hc[2], (unsigned long)g_hpeak);
+        peer_heap_mark(2);
+        peer_heap_line(o);
         for (k = 0; k < n; k++) {
             fprintf(o, "%d %d", st0[k], it0[k]);
             for (r = 0; r < reps; r++) fprintf(o, " %.0f", (double)t_ns[r][k]);

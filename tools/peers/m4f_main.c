@@ -85,13 +85,13 @@ int main(void) {
     peer_ctor_t *c;
     int k, it, st;
     for (c = __peer_init_array_start; c < __peer_init_array_end; c++) (*c)();
-    peer_heap_mark(hc, &peak, 0);
+    peer_heap_mark(0);
 #ifdef PEER_P
     if (peer_mpc_init(PEER_MODE_TICK) != 0) return 2;
 #else
     if (peer_qp_init() != 0) return 2;
 #endif
-    peer_heap_mark(hc, &peak, 1);
+    peer_heap_mark(1);
     base = bc_board_stack_depth();
     bc_board_stack_paint();
     for (k = 0; k < PEER_M4F_N; k++) {
@@ -115,7 +115,8 @@ int main(void) {
         emit(st, it, x);
     }
     stack = bc_board_stack_peak() - base;
-    peer_heap_mark(hc, &peak, 2);
+    peer_heap_mark(2);
+    peer_heap_marks(hc, &peak);
     {
         char *p = line;
         *p++ = 'S';

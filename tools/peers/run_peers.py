@@ -320,7 +320,8 @@ def run(data: Path, hostbin: Path, m4f: Path, plugin: Path, sz: Sizes, cpu: int 
             run_host(hostbin / exe, ["--mc", str(data / "mc_states.txt"), "--windows",
                                      str(sz.mc_windows)], mco, cpu)
             e.update(mc_success(mco))
-            elf = m4f / f"{ {'core': 'mpc_core', 'tinympc': 'mpc_tiny', 'osqp': 'mpc_osqp'}[name]}_P{P}.elf"
+            img = {"core": "mpc_core", "tinympc": "mpc_tiny", "osqp": "mpc_osqp"}[name]
+            elf = m4f / f"{img}_P{P}.elf"
             r = m4f_run(elf, plugin, 2 * P)
             e.update(m4f_fields(r, elf_sizes(elf), elf_sizes(m4f / f"mpc_null_P{P}.elf"),
                                 len(r["insns"])))
@@ -387,7 +388,7 @@ def fmt(v: object, nd: int = 3) -> str:
     if v is None:
         return "n/a"
     if isinstance(v, float):
-        return f"{v:.{nd}g}" if abs(v) < 1e4 else f"{v:,.0f}"
+        return f"{v:,.0f}" if abs(v) >= 100 else f"{v:.{nd}g}"
     if isinstance(v, int):
         return f"{v:,}"
     return str(v)
@@ -399,8 +400,8 @@ def markdown(rep: dict) -> str:
            "(above 1: ours is faster or smaller). docs/bench.md, \"Embedded peers\".", ""]
     cols = ("host_median_us", "host_p99_us", "mean_iters", "solved_frac", "m4f_median_insns",
             "m4f_max_insns", "m4f_median_cycles", "text_bytes", "ram_bytes", "stack_bytes",
-            "m4f_heap_peak_bytes", "max_solution_diff", "max_solution_diff_solved",
-            "montecarlo_success")
+            "m4f_heap_peak_bytes", "heap_allocs_per_solve", "max_solution_diff",
+            "max_solution_diff_solved", "max_solution_diff_m4f", "montecarlo_success")
     groups = [(f"mpc.P{P}", rep["mpc"][f"P{P}"], MPC_SOLVERS) for P in HORIZONS]
     groups.append(("idqp", rep["idqp"], QP_SOLVERS))
     for key, g, names in groups:
