@@ -423,8 +423,8 @@ def parse(data: dict, source: str = "") -> Scenario:
 
 def _check_firmware_heights(ref: Reference, precision: str) -> None:
     """Refuse heights the firmware rejects: outside its h_ref_min..h_ref_max a sample is
-    invalid input and latches a fault. The limits are the core's own (through the
-    binding, so they cannot drift from bc_ctrl_cfg_default)."""
+    invalid input, rejected and held, and a run of them latches a fault. The limits are the
+    core's own (through the binding, so they cannot drift from bc_ctrl_cfg_default)."""
     from sim_bridge.core import h_ref_limits
     lo, hi = h_ref_limits(precision)
     for i, (_, h) in enumerate(ref.height):

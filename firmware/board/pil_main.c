@@ -135,7 +135,7 @@ static void send_special(bc_msg_special_t kind) {
 }
 
 /* The reference frame, checked as bc_fw_set_ref does: a value the core would reject is
- * ignored here (counted), so it cannot latch a fault. */
+ * ignored here (counted), so it never reaches the core's rejected-sample streak. */
 static void on_ref(const bc_can_frame_t *f) {
     bc_msg_ref_t r;
     const real_t pi_2 = BC_R(1.5707963267948966);

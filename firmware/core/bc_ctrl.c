@@ -43,10 +43,14 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->h_ref_max = BC_R(1.05);
     c->th_ref_tol = BC_R(0.5);
     c->watchdog_us = 20000u;
+    c->reject_max = 20;
     c->solver_fail_max = 20;
     c->sat_ticks_max = 300;
     c->fall_ticks_max = 50;
-    c->fall_cp_max = BC_R(0.3);
+    /* Twice the foot's half-length. Measured (docs/firmware.md "Modes and faults"):
+     * recovered runs never hold |cp| above 0.125 m for fall_ticks_max; falls pass 0.2 m on
+     * their way to 1 m. */
+    c->fall_cp_max = BC_R(0.2);
     c->kd_damp = BC_R(20.0);
     c->ref_omega = BC_R(6.0);      /* settles a step in about 1 s */
     c->ref_th_omega = BC_R(6.0);
@@ -118,6 +122,7 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
     c->isr.s[0] = c->isr.s[1] = BC_R(0.0);
     c->isr.tick_count = 0u;
     c->isr.fail_streak = c->isr.sat_streak = c->isr.fall_streak = 0;
+    c->isr.reject_streak = 0; c->isr.reject_bits = 0u;
     est_reset(c);
     if (bc_mpc_setup(&cfg->mpc, bc_model_total_mass(&cfg->model), cfg->model.g, c->isr.h_ref,
                      &c->task.prob) != BC_OK)
@@ -152,6 +157,7 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
 void bc_ctrl_reset(bc_ctrl_t *c) {
     c->isr.faults = 0u;
     c->isr.fail_streak = c->isr.sat_streak = c->isr.fall_streak = 0;
+    c->isr.reject_streak = 0; c->isr.reject_bits = 0u;
     c->task.ws.valid = 0;
     if (c->isr.mode == BC_MODE_FAULT) c->isr.mode = BC_MODE_STANDBY;
 }
@@ -308,11 +314,17 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
     const real_t dt = (real_t)c->cfg->tick_us * BC_R(1e-6);  /* tick (s) */
     out->reject = rej;
     if (rej != BC_REJ_NONE) {
+        /* Counted, and no state changes: the tick holds as bc_ctrl_no_input does. Only a
+         * streak latches: a sensor or link that keeps sending bad samples is lost input. */
         c->isr.rejects[rej]++;
-        latch(c, rej == BC_REJ_SEQ ? BC_FAULT_SEQ : rej == BC_REJ_STALE ? BC_FAULT_STALE
-                                                                         : BC_FAULT_INPUT);
+        c->isr.reject_bits |= rej == BC_REJ_SEQ ? BC_FAULT_SEQ
+                              : rej == BC_REJ_STALE ? BC_FAULT_STALE : BC_FAULT_INPUT;
+        if (c->isr.reject_streak < c->cfg->reject_max) c->isr.reject_streak++;
+        if (c->isr.reject_streak >= c->cfg->reject_max) latch(c, c->isr.reject_bits);
         return 0;
     }
+    c->isr.reject_streak = 0;
+    c->isr.reject_bits = 0u;
     BC_MARK(est_begin);
     c->isr.have_input = 1;
     c->isr.last_seq = in->seq;
@@ -470,7 +482,11 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
         for (i = 0; i < BC_NQ; i++) tau[i] = c->isr.id.tau[i];
         /* Safety: solver streaks, joint limits, saturation, falling. */
         if (out->mpc_solved) {
-            if (pl->code == BC_MPC_DIVERGED || (c->isr.id.flags & BC_IDQP_F_FAILED)) c->isr.fail_streak++;
+            /* The foot rows dropped: no solution keeps the foot flat (its torques may tip
+             * or slip it); one such tick is a transient, a streak a failure. */
+            if (pl->code == BC_MPC_DIVERGED
+                || (c->isr.id.flags & (BC_IDQP_F_FAILED | BC_IDQP_F_DROP_FOOT)))
+                c->isr.fail_streak++;
             else c->isr.fail_streak = 0;
         }
         if (c->isr.fail_streak >= cfg->solver_fail_max) latch(c, BC_FAULT_SOLVER);

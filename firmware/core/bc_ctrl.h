@@ -28,12 +28,14 @@
 
 typedef enum { BC_MODE_INIT = 0, BC_MODE_STANDBY = 1, BC_MODE_BALANCE = 2, BC_MODE_FAULT = 3 } bc_mode_t;
 
-/* Latched fault bits. */
-#define BC_FAULT_INPUT     0x01u  /* NaN/Inf or out-of-range input */
-#define BC_FAULT_SEQ       0x02u  /* duplicate or out-of-order sequence number */
-#define BC_FAULT_STALE     0x04u  /* time stamp not advancing */
+/* Latched fault bits. A rejected sample alone latches nothing (it is counted by reason and
+ * held); reject_max of them in a row latch the bits of the reasons seen in the streak. */
+#define BC_FAULT_INPUT     0x01u  /* NaN/Inf or out-of-range input, persistent */
+#define BC_FAULT_SEQ       0x02u  /* duplicate or out-of-order sequence number, persistent */
+#define BC_FAULT_STALE     0x04u  /* time stamp not advancing, persistent */
 #define BC_FAULT_WATCHDOG  0x08u  /* no new input for longer than the watchdog */
-#define BC_FAULT_SOLVER    0x10u  /* a streak of MPC divergences or ID-QP failures */
+/* a streak of MPC divergences or ID-QP failures, the foot rows dropped counting as one */
+#define BC_FAULT_SOLVER    0x10u
 #define BC_FAULT_JOINT     0x20u  /* a joint at its limit */
 #define BC_FAULT_SATURATED 0x40u  /* torque saturated for too long */
 #define BC_FAULT_FALLING   0x80u  /* capture point outside the foot for too long */
@@ -61,6 +63,8 @@ typedef struct {
     real_t h_ref_min, h_ref_max; /* accepted COM height references (m) */
     real_t th_ref_tol;       /* accepted |torso_ref - pi/2| (rad) */
     uint32_t watchdog_us;    /* longest time without a new input (us) */
+    int reject_max;          /* consecutive rejected samples before FAULT (20: the watchdog's
+                              * 20 ms at 1 kHz; a stream of bad samples is lost input) */
     int solver_fail_max;     /* consecutive failed solves before FAULT */
     int sat_ticks_max;       /* consecutive saturated ticks before FAULT */
     int fall_ticks_max;      /* consecutive ticks with the capture point out */
@@ -162,7 +166,7 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c);
     X(TICK_US, "tick_us") X(MPC_PERIOD_TICKS, "mpc_period_ticks") \
     X(MPC_ITERS_TICK, "mpc_iters_tick") X(Q_ABS_MAX, "q_abs_max") \
     X(QD_ABS_MAX, "qd_abs_max") X(H_REF_MIN, "h_ref_min") X(H_REF_MAX, "h_ref_max") \
-    X(TH_REF_TOL, "th_ref_tol") X(WATCHDOG_US, "watchdog_us") \
+    X(TH_REF_TOL, "th_ref_tol") X(WATCHDOG_US, "watchdog_us") X(REJECT_MAX, "reject_max") \
     X(SOLVER_FAIL_MAX, "solver_fail_max") X(SAT_TICKS_MAX, "sat_ticks_max") \
     X(FALL_TICKS_MAX, "fall_ticks_max") X(FALL_CP_MAX, "fall_cp_max") \
     X(KD_DAMP, "kd_damp") X(REF_OMEGA, "ref_omega") X(REF_TH_OMEGA, "ref_th_omega") \
@@ -252,6 +256,8 @@ typedef struct {
     real_t tau[BC_NQ];               /* last output */
     uint32_t tick_count;              /* ticks since init, wraps (unsigned: defined) */
     int fail_streak, sat_streak, fall_streak;
+    int reject_streak;               /* consecutive rejected samples, capped at reject_max */
+    unsigned reject_bits;            /* BC_FAULT_* of the reasons in the streak */
     /* Offset-free estimator (bc_ctrl_cfg_t est_*). */
     real_t L_hat;                    /* observer's L (kg m^2/s) */
     real_t w_hat;                    /* ALIP moment disturbance (N m) */
@@ -304,7 +310,9 @@ void bc_ctrl_step(bc_ctrl_t *ctrl, const bc_input_t *in, bc_output_t *out);
 /* Split form: ISR part and background part (see the hand-off above). */
 void bc_ctrl_fast_step(bc_ctrl_t *ctrl, const bc_input_t *in, bc_output_t *out);
 void bc_ctrl_mpc_step(bc_ctrl_t *ctrl);
-/* A tick without a new sample (transport lost it): hold, count, watchdog. */
+/* A tick without a new sample (transport lost it): hold, count, watchdog. A rejected
+ * sample in bc_ctrl_step / fast_step is handled alike: counted by reason, no state change,
+ * the last torque held (damping outside BALANCE); reject_max in a row latch FAULT. */
 void bc_ctrl_no_input(bc_ctrl_t *ctrl, uint32_t now_us, bc_output_t *out);
 /* Clear latched faults (explicit operator action): FAULT -> STANDBY. */
 void bc_ctrl_reset(bc_ctrl_t *ctrl);

@@ -103,6 +103,7 @@ int bc_ctrl_cfg_validate(const bc_ctrl_cfg_t *c, int *field) {
                  TH_REF_TOL);
     /* Safety: streak lengths of at least one tick. */
     BC_CFG_CHECK(c->watchdog_us >= c->tick_us, WATCHDOG_US);
+    BC_CFG_CHECK(c->reject_max >= 1, REJECT_MAX);
     BC_CFG_CHECK(c->solver_fail_max >= 1, SOLVER_FAIL_MAX);
     BC_CFG_CHECK(c->sat_ticks_max >= 1, SAT_TICKS_MAX);
     BC_CFG_CHECK(c->fall_ticks_max >= 1, FALL_TICKS_MAX);

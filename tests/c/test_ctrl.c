@@ -19,7 +19,7 @@ static int torques_ok(const bc_output_t *o) {
 }
 
 /* INIT -> STANDBY at init; STANDBY -> BALANCE on enable; BALANCE -> STANDBY on disable;
- * fault latched until reset; reset -> STANDBY -> BALANCE. */
+ * a single bad sample of each kind is held, not latched; the watchdog latches. */
 static void test_mode_machine(void) {
     bc_input_t in;
     bc_output_t o;
@@ -43,35 +43,38 @@ static void test_mode_machine(void) {
     make_input(&in, s++, q);
     bc_ctrl_step(&ctrl, &in, &o);
     BC_CHECK(o.mode == BC_MODE_BALANCE);
-    /* NaN: rejected, latched, torques finite */
-    make_input(&in, s++, q); in.q[1] = zero / zero;
-    bc_ctrl_step(&ctrl, &in, &o);
-    BC_CHECK(o.mode == BC_MODE_FAULT && (o.faults & BC_FAULT_INPUT) && o.reject == BC_REJ_NONFINITE);
-    BC_CHECK(torques_ok(&o));
-    BC_CHECK(ctrl.isr.rejects[BC_REJ_NONFINITE] == 1u);
-    make_input(&in, s++, q);
-    bc_ctrl_step(&ctrl, &in, &o);
-    BC_CHECK(o.mode == BC_MODE_FAULT);   /* latched on good input */
-    bc_ctrl_reset(&ctrl);
-    BC_CHECK(ctrl.isr.mode == BC_MODE_STANDBY && ctrl.isr.faults == 0u);
-    make_input(&in, s++, q);
-    bc_ctrl_step(&ctrl, &in, &o);
-    BC_CHECK(o.mode == BC_MODE_BALANCE && o.faults == 0u);
-    /* out-of-order sequence */
-    make_input(&in, s - 3u, q);
-    bc_ctrl_step(&ctrl, &in, &o);
-    BC_CHECK(o.mode == BC_MODE_FAULT && (o.faults & BC_FAULT_SEQ) && o.reject == BC_REJ_SEQ);
-    bc_ctrl_reset(&ctrl);
-    /* stale time stamp: seq advances, time does not */
-    make_input(&in, s++, q); in.t_us = ctrl.isr.last_t_us;
-    bc_ctrl_step(&ctrl, &in, &o);
-    BC_CHECK((o.faults & BC_FAULT_STALE) && o.reject == BC_REJ_STALE);
-    bc_ctrl_reset(&ctrl);
-    /* out of range */
-    make_input(&in, s++, q); in.qd[0] = BC_R(1e6);
-    bc_ctrl_step(&ctrl, &in, &o);
-    BC_CHECK((o.faults & BC_FAULT_INPUT) && o.reject == BC_REJ_RANGE && torques_ok(&o));
-    bc_ctrl_reset(&ctrl);
+    /* Each kind of bad sample, once: rejected with its reason, counted, no fault and no
+     * state change; the tick holds the last torque (as bc_ctrl_no_input does). */
+    {
+        int kind;
+        for (kind = 0; kind < 4; kind++) {
+            static const int why[4] = { BC_REJ_NONFINITE, BC_REJ_SEQ, BC_REJ_STALE, BC_REJ_RANGE };
+            static bc_isr_state_t before;
+            bc_output_t prev;
+            make_input(&in, s++, q);
+            bc_ctrl_step(&ctrl, &in, &prev);
+            before = ctrl.isr;
+            make_input(&in, s, q);
+            if (kind == 0) in.q[1] = zero / zero;
+            else if (kind == 1) in.seq = s - 3u;                /* out of order */
+            else if (kind == 2) in.t_us = ctrl.isr.last_t_us;   /* seq advances, time not */
+            else in.qd[0] = BC_R(1e6);
+            bc_ctrl_step(&ctrl, &in, &o);
+            BC_CHECK(o.mode == BC_MODE_BALANCE && o.faults == 0u && o.reject == why[kind]);
+            BC_CHECK(memcmp(o.tau, prev.tau, sizeof o.tau) == 0 && torques_ok(&o));
+            BC_CHECK(ctrl.isr.rejects[why[kind]] == before.rejects[why[kind]] + 1u);
+            BC_CHECK(ctrl.isr.last_seq == before.last_seq && ctrl.isr.last_t_us == before.last_t_us);
+            BC_CHECK(memcmp(ctrl.isr.q, before.q, sizeof before.q) == 0
+                     && memcmp(ctrl.isr.qd, before.qd, sizeof before.qd) == 0
+                     && memcmp(ctrl.isr.hf, before.hf, sizeof before.hf) == 0
+                     && memcmp(ctrl.isr.s, before.s, sizeof before.s) == 0);
+            BC_CHECK(ctrl.isr.reject_streak == 1);
+        }
+        make_input(&in, s++, q);
+        bc_ctrl_step(&ctrl, &in, &o);
+        BC_CHECK(o.mode == BC_MODE_BALANCE && o.faults == 0u && o.reject == BC_REJ_NONE);
+        BC_CHECK(ctrl.isr.reject_streak == 0);
+    }
     /* watchdog: no new input for longer than watchdog_us */
     make_input(&in, s++, q);
     bc_ctrl_step(&ctrl, &in, &o);
@@ -337,10 +340,95 @@ static void test_closed_loop_caps(void) {
     BC_CHECK(cold > 0);   /* the cold solves were among them */
 }
 
+/* A persistent input problem latches: reject_max - 1 bad samples in a row are held, the
+ * reject_max-th latches FAULT with the bits of every reason in the streak (here NaN and
+ * a duplicate); a good sample in between restarts the count; in STANDBY too. Reset clears. */
+static void test_reject_streak(void) {
+    bc_input_t in;
+    bc_output_t o, held;
+    real_t q[3];
+    volatile real_t zero = BC_R(0.0);
+    uint32_t s = 1u;
+    int k, standby;
+    for (standby = 0; standby <= 1; standby++) {
+        bc_ctrl_cfg_default(&cfg);
+        BC_CHECK(cfg.reject_max > 2);
+        BC_CHECK(bc_model_stance(&cfg.model, BC_R(0.9), q) == BC_OK);
+        BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
+        s = 1u;
+        for (k = 0; k < 5; k++) {
+            make_input(&in, s++, q); in.enable = !standby; in.qd[0] = BC_R(0.01);
+            bc_ctrl_step(&ctrl, &in, &held);
+        }
+        BC_CHECK(held.mode == (standby ? BC_MODE_STANDBY : BC_MODE_BALANCE));
+        /* reject_max - 1 bad, one good, reject_max - 1 bad: never latched */
+        for (k = 0; k < 2 * cfg.reject_max - 1; k++) {
+            make_input(&in, s, q); in.enable = !standby; in.qd[0] = BC_R(0.01);
+            if (k == cfg.reject_max - 1) s++;                 /* the good one */
+            else if (k % 2) in.seq = s - 1u;                  /* duplicate of the last */
+            else in.q[2] = zero / zero;
+            bc_ctrl_step(&ctrl, &in, &o);
+            if (k == cfg.reject_max - 1) { held = o; continue; }
+            BC_CHECK(o.faults == 0u && o.mode == held.mode && o.reject != BC_REJ_NONE);
+            BC_CHECK(memcmp(o.tau, held.tau, sizeof o.tau) == 0);
+        }
+        /* one more makes reject_max in a row */
+        make_input(&in, s, q); in.enable = !standby; in.q[2] = zero / zero;
+        bc_ctrl_step(&ctrl, &in, &o);
+        BC_CHECK(o.mode == BC_MODE_FAULT && o.faults == (BC_FAULT_INPUT | BC_FAULT_SEQ));
+        BC_CHECK(torques_ok(&o));
+        make_input(&in, s++, q);
+        bc_ctrl_step(&ctrl, &in, &o);
+        BC_CHECK(o.mode == BC_MODE_FAULT && o.reject == BC_REJ_NONE);   /* latched */
+        bc_ctrl_reset(&ctrl);
+        make_input(&in, s++, q);
+        bc_ctrl_step(&ctrl, &in, &o);
+        BC_CHECK(o.mode == BC_MODE_BALANCE && o.faults == 0u && ctrl.isr.reject_streak == 0);
+    }
+    /* reject_max = 1: the first bad sample latches (the old behaviour, as a setting) */
+    bc_ctrl_cfg_default(&cfg);
+    cfg.reject_max = 1;
+    BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
+    make_input(&in, 1u, q);
+    bc_ctrl_step(&ctrl, &in, &o);
+    make_input(&in, 2u, q); in.t_us = 1000u;
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(o.mode == BC_MODE_FAULT && o.faults == BC_FAULT_STALE && o.reject == BC_REJ_STALE);
+}
+
+/* The ID-QP dropping its foot rows counts toward the solver streak: with 5 N m of torque
+ * and a 1 cm foot (friction 0.01) the tilted stance meets no foot row, every tick drops
+ * them; solver_fail_max - 1 such ticks pass, the solver_fail_max-th latches SOLVER. */
+static void test_drop_foot_fault(void) {
+    bc_input_t in;
+    bc_output_t o;
+    real_t q[3];
+    uint32_t s;
+    int drops = 0;
+    bc_ctrl_cfg_default(&cfg);
+    cfg.idqp.tau_max = BC_R(5.0);
+    cfg.idqp.d_foot = cfg.idqp.mu = BC_R(0.01);
+    BC_CHECK(bc_model_stance(&cfg.model, BC_R(0.9), q) == BC_OK);
+    q[0] -= BC_R(0.05);
+    BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
+    for (s = 1u; s < (uint32_t)cfg.solver_fail_max; s++) {
+        make_input(&in, s, q);
+        bc_ctrl_step(&ctrl, &in, &o);
+        drops += (o.idqp_flags & BC_IDQP_F_DROP_FOOT) != 0u;
+        BC_CHECK(o.mode == BC_MODE_BALANCE && o.faults == 0u);
+    }
+    BC_CHECK(drops == cfg.solver_fail_max - 1);
+    make_input(&in, s, q);
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK((o.idqp_flags & BC_IDQP_F_DROP_FOOT) && !(o.idqp_flags & BC_IDQP_F_FAILED));
+    BC_CHECK(o.mode == BC_MODE_FAULT && o.faults == BC_FAULT_SOLVER && torques_ok(&o));
+}
+
 const bc_test_case_t bc_tests_ctrl[] = {
     {"recovery_blend", test_recovery_blend}, {"recovery_squat", test_recovery_squat},
     {"recovery_rise", test_recovery_rise},
     {"mode_machine", test_mode_machine}, {"faults_config", test_faults_config},
     {"split_handoff", test_split_handoff}, {"cfg_validate", test_cfg_validate},
-    {"closed_loop_caps", test_closed_loop_caps} };
+    {"closed_loop_caps", test_closed_loop_caps}, {"reject_streak", test_reject_streak},
+    {"drop_foot_fault", test_drop_foot_fault} };
 const int bc_tests_ctrl_count = (int)(sizeof bc_tests_ctrl / sizeof bc_tests_ctrl[0]);

@@ -6,7 +6,8 @@
  * the fuzzer reaches BALANCE with the MPC and the ID-QP running as well as the rejection
  * paths. Checked after every call: every torque finite and |tau| <= tau_max, mode one of
  * STANDBY/BALANCE/FAULT, faults only known bits and (faults != 0) == (mode == FAULT),
- * reject a known reason that implies FAULT, the MPC code a seed break code.
+ * reject a known reason that latches FAULT only as the reject_max-th in a row, the MPC code
+ * a seed break code.
  *
  * Layout: byte 0 config (bit 0 horizon 10/20, bit 1 NGD, bits 2-3 MPC period 1..4,
  * bit 4 seed capture form, bit 5 Euler); then per tick
@@ -56,7 +57,10 @@ static void check(const bc_ctrl_t *c, const bc_output_t *o) {
     if (o->faults & ~0xFFu) abort();
     if ((o->faults != 0u) != (o->mode == BC_MODE_FAULT)) abort();
     if (o->reject < BC_REJ_NONE || o->reject >= BC_REJ_N) abort();
-    if (o->reject != BC_REJ_NONE && o->mode != BC_MODE_FAULT) abort();
+    /* a rejected sample is held; only the reject_max-th in a row latches */
+    if (o->reject != BC_REJ_NONE && (c->isr.reject_streak < 1
+        || (c->isr.reject_streak >= c->cfg->reject_max && o->mode != BC_MODE_FAULT)))
+        abort();
     if (o->mpc_code < BC_MPC_DIVERGED || o->mpc_code > BC_MPC_ZERO_CHANGE) abort();
     if ((int)c->isr.mode != o->mode) abort();
 }

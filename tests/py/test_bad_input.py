@@ -1,10 +1,12 @@
-"""Bad input to the controller (SPEC section 6), and bad code to the core-object checker.
+"""Bad input to the controller (SPEC sections 6 and 7), and bad code to the core-object checker.
 
 Controller: NaN, Inf, huge values, stale time stamps, out-of-order and duplicate sequence
-numbers, each fed to a Controller in BALANCE, give a latched fault with the right bit and
-reject counter and finite in-limit torques; the fault stays latched on later good input,
-and reset() clears it (FAULT -> STANDBY -> BALANCE). The watchdog latches when no input
-arrives for longer than 20 ms.
+numbers, each fed once to a Controller in BALANCE, are rejected with the right reason and
+counted, change no state and hold the last torque: no fault. The same sample reject_max
+(20) times in a row is a persistent problem: a latched fault with the right bit, damping
+torque of the last valid sample, still latched on later good input, cleared by reset()
+(FAULT -> STANDBY -> BALANCE). The watchdog latches when no input arrives for longer than
+20 ms.
 
 Checker: tools/check_core_objects.py must fail on tiny objects that call malloc / printf /
 exit, recurse (directly or across objects) or use a VLA, and pass a clean one.
@@ -33,6 +35,7 @@ MODE_STANDBY, MODE_BALANCE, MODE_FAULT = 1, 2, 3
 REJ_NAME = {R_NONFINITE: "nonfinite", R_RANGE: "range", R_SEQ: "seq", R_STALE: "stale"}
 PRECISIONS = ("double", "float")
 QD_GOOD = np.array([0.01, -0.02, 0.015])  # small, so the FAULT damping torque is not 0
+REJECT_MAX = 20  # bc_ctrl_cfg_default: bad samples in a row before FAULT
 
 
 class Feed:
@@ -86,25 +89,52 @@ def bad_cases(prec: str) -> list[tuple[str, dict, int, int]]:
     ]
 
 
+def bad_step(f: Feed, args: dict) -> dict:
+    """One bad sample relative to the last good one (args: a bad_cases entry's)."""
+    a = dict(args)
+    dseq, dt = a.pop("dseq", 1), a.pop("dt", 1000)
+    kw = dict(q=f.q, qd=QD_GOOD)
+    kw.update(a)
+    return f.raw(f.seq + dseq, f.t + dt, **kw)
+
+
 @pytest.mark.parametrize("prec", PRECISIONS)
-def test_bad_input_latches_and_reset_clears(prec: str) -> None:
-    for name, args, reason, bit in bad_cases(prec):
+def test_bad_input_once_is_counted_and_held(prec: str) -> None:
+    for name, args, reason, _ in bad_cases(prec):
         f = balancing(prec)
+        held = f.good()["tau"]
         before = f.c.rejects()
-        a = dict(args)
-        dseq, dt = a.pop("dseq", 1), a.pop("dt", 1000)
-        kw = dict(q=f.q, qd=QD_GOOD)
-        kw.update(a)
-        o = f.raw(f.seq + dseq, f.t + dt, **kw)
+        o = bad_step(f, args)
         what = f"{prec} {name}: {o}"
-        assert o["mode"] == MODE_FAULT, what
-        assert o["faults"] == bit, what
+        assert o["mode"] == MODE_BALANCE and o["faults"] == 0, what
         assert o["reject"] == reason, what
         after = f.c.rejects()
         expect = dict(before)
         expect[REJ_NAME[reason]] += 1
         assert after == expect, f"{what}: rejects {before} -> {after}"
-        # damping torque of the last valid sample, not anything from the bad one
+        # the last good tick's torque, held; nothing from the bad sample
+        np.testing.assert_array_equal(o["tau"], held, err_msg=what)
+        o = f.good()
+        assert o["mode"] == MODE_BALANCE and o["faults"] == 0 and o["reject"] == 0, what
+        assert np.abs(o["tau"][1]) > 50.0, o  # balancing torques (knee holds gravity)
+
+
+@pytest.mark.parametrize("prec", PRECISIONS)
+def test_persistent_bad_input_latches_and_reset_clears(prec: str) -> None:
+    for name, args, reason, bit in bad_cases(prec):
+        f = balancing(prec)
+        held = f.good()["tau"]
+        for k in range(REJECT_MAX - 1):
+            o = bad_step(f, args)
+            assert o["mode"] == MODE_BALANCE and o["faults"] == 0, f"{prec} {name} #{k}: {o}"
+            np.testing.assert_array_equal(o["tau"], held)
+        o = bad_step(f, args)
+        what = f"{prec} {name}: {o}"
+        assert o["mode"] == MODE_FAULT, what
+        assert o["faults"] == bit, what
+        assert o["reject"] == reason, what
+        assert f.c.rejects()[REJ_NAME[reason]] == REJECT_MAX, what
+        # damping torque of the last valid sample, not anything from the bad ones
         np.testing.assert_allclose(o["tau"], -20.0 * QD_GOOD, rtol=1e-5, err_msg=what)
         # latched on later good input
         for _ in range(5):
@@ -123,12 +153,18 @@ def test_bad_input_latches_and_reset_clears(prec: str) -> None:
 
 
 @pytest.mark.parametrize("prec", PRECISIONS)
-def test_bad_input_in_standby_also_latches(prec: str) -> None:
+def test_bad_input_in_standby(prec: str) -> None:
+    """Held in STANDBY too (damping of the last valid sample); a stream of them latches."""
     f = Feed(prec)
     o = f.good(enable=False)
     assert o["mode"] == MODE_STANDBY
-    o = f.raw(f.seq + 1, f.t + 1000, [math.nan] * 3, QD_GOOD, enable=False)
-    assert o["mode"] == MODE_FAULT and o["faults"] == F_INPUT and o["reject"] == R_NONFINITE
+    for k in range(REJECT_MAX):
+        o = f.raw(f.seq + 1, f.t + 1000, [math.nan] * 3, QD_GOOD, enable=False)
+        assert o["reject"] == R_NONFINITE, o
+        np.testing.assert_allclose(o["tau"], -20.0 * QD_GOOD, rtol=1e-5)
+        if k < REJECT_MAX - 1:
+            assert o["mode"] == MODE_STANDBY and o["faults"] == 0, (k, o)
+    assert o["mode"] == MODE_FAULT and o["faults"] == F_INPUT, o
 
 
 @pytest.mark.parametrize("prec", PRECISIONS)

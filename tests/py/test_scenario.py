@@ -131,8 +131,8 @@ def test_optional_forms() -> None:
 @pytest.mark.parametrize("precision", ["double", "float"])
 def test_height_outside_firmware_range_refused(precision: str) -> None:
     # The core rejects a reference outside bc_ctrl_cfg_t's h_ref_min..h_ref_max as invalid
-    # input (a latched fault); the bench refuses such a scenario with the core's own
-    # limits, read through the binding.
+    # input (held; a run of them latches a fault); the bench refuses such a scenario with
+    # the core's own limits, read through the binding.
     from sim_bridge import core
     lo, hi = core.h_ref_limits(precision)
     assert 0.5 < lo < 0.9 < hi <= 1.05
