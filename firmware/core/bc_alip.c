@@ -41,6 +41,22 @@ void bc_alip_predict(const bc_alip_t *a, const real_t s[BC_NS], const real_t v[B
     sn[1] = a->ad[1][0] * s0 + a->ad[1][1] * s1 + a->bd[1][0] * v[0] + a->bd[1][1] * v[1];
 }
 
+void bc_alip_rollout(const bc_alip_t *a, const real_t s0[BC_NS], const real_t *v, int n,
+                     real_t (*s)[BC_NS]) {
+    /* The matrices in locals: the stores into s could alias them (all real_t). */
+    const real_t a00 = a->ad[0][0], a01 = a->ad[0][1], a10 = a->ad[1][0], a11 = a->ad[1][1];
+    const real_t b00 = a->bd[0][0], b01 = a->bd[0][1], b10 = a->bd[1][0], b11 = a->bd[1][1];
+    real_t x = s0[0], l = s0[1];
+    int k;
+    s[0][0] = x; s[0][1] = l;
+    for (k = 0; k < n; k++) {
+        const real_t xn = a00 * x + a01 * l + b00 * v[2 * k] + b01 * v[2 * k + 1];
+        l = a10 * x + a11 * l + b10 * v[2 * k] + b11 * v[2 * k + 1];
+        x = xn;
+        s[k + 1][0] = x; s[k + 1][1] = l;
+    }
+}
+
 void bc_alip_from_kin(const bc_kin_t *k, real_t s[BC_NS]) {
     s[0] = k->com[0];
     s[1] = k->l_ankle;

@@ -25,6 +25,10 @@ void bc_alip_discretize(real_t m, real_t g, real_t z, real_t dt, bc_disc_t disc,
 /* s_next = Ad s + Bd v. */
 void bc_alip_predict(const bc_alip_t *a, const real_t s[BC_NS], const real_t v[BC_NV],
                      real_t s_next[BC_NS]);
+/* s_0 = s0, s_{k+1} = Ad s_k + Bd v_k for k < n: states (n+1 x 2) of inputs v (n x 2,
+ * row-major); the same arithmetic as bc_alip_predict. */
+void bc_alip_rollout(const bc_alip_t *a, const real_t s0[BC_NS], const real_t *v, int n,
+                     real_t (*s)[BC_NS]);
 /* ALIP state from the evaluated TPM: x_c (relative to the ankle) and L about the ankle. */
 void bc_alip_from_kin(const bc_kin_t *k, real_t s[BC_NS]);
 #endif

@@ -67,82 +67,165 @@ int bc_mpc_setup(const bc_mpc_cfg_t *cfg, real_t mass, real_t g, real_t z,
     return BC_OK;
 }
 
-/* -log(1 - (y/b)^2) and its first two derivatives in y; returns 0 outside |y| < b. */
-static inline int bar(real_t y, real_t b, real_t *f, real_t *d1, real_t *d2) {
-    real_t r = y / b, den = BC_R(1.0) - r * r;
-    if (!(den > BC_R(0.0))) return 0;
-    if (f) *f = -bc_log_fast(den);
-    if (d1) *d1 = BC_R(2.0) * r / (b * den);
-    if (d2) *d2 = BC_R(2.0) * (BC_R(1.0) + r * r) / (b * b * den * den);
-    return 1;
+/* The per-term helpers below are always inlined: under -Os (the M4F build) GCC keeps them
+ * out of line, and a call costs about 10 cycles, 60 to 80 times an evaluation. */
+#if defined(__GNUC__)
+#define BC_MPC_INLINE static inline __attribute__((always_inline))
+#else
+#define BC_MPC_INLINE static inline
+#endif
+
+/* The reciprocals of the barrier bounds, [1/vmax_Lc, 1/vmax_ua, 1/zeta_eff], set by every
+ * public entry: the terms then multiply (a VDIV is 14 cycles on the M4F, a VMUL 1). */
+static void set_bounds(const bc_mpc_prob_t *p, bc_mpc_ws_t *ws) {
+    ws->ib[0] = BC_R(1.0) / p->vmax[0];
+    ws->ib[1] = BC_R(1.0) / p->vmax[1];
+    ws->ib[2] = BC_R(1.0) / ws->zeta_eff;
+}
+
+/* Barrier argument 1 - (y/b)^2 (ib = 1/b): the barrier is -log of it, > 0 inside |y| < b. */
+BC_MPC_INLINE real_t bar_arg(real_t y, real_t ib) {
+    real_t r = y * ib;
+    return BC_R(1.0) - r * r;
+}
+
+/* w2/2 times the first two derivatives in y of -log(1 - (y/b)^2), into d[0], d[1], for
+ * w2 = 2 w: w2 r / (b a) and w2 (1 + r^2) / (b a)^2 with r = y/b, a = 1 - r^2 (one
+ * division); 0 outside |y| < b. */
+BC_MPC_INLINE void bar_d(real_t y, real_t ib, real_t w2, real_t d[2]) {
+    real_t r = y * ib, a = BC_R(1.0) - r * r, t;
+    if (!(a > BC_R(0.0))) { d[0] = d[1] = BC_R(0.0); return; }
+    t = ib / a;
+    d[0] = w2 * r * t;
+    d[1] = w2 * (BC_R(1.0) + r * r) * t * t;
+}
+
+/* Sum of -log(a_i) over barrier arguments, taken as -log of their product: one log for a
+ * whole horizon instead of one per term (each a VDIV and about 25 instructions). The
+ * product is kept as a mantissa m in [1, 2) and a power of two e, so it cannot underflow.
+ * A factor may be the product of two arguments: 1 - r^2 is 0 or at least 2^-24 in float
+ * (2^-53 in double), so two of them times m stay normal. Factors are floored at 1e-30, as
+ * bc_log_fast floors its input (a defence only: inside the barrier it is never reached). */
+typedef struct { real_t m; int32_t e; } logsum_t;
+
+BC_MPC_INLINE void logsum_mul(logsum_t *l, real_t a) {
+#if BC_REAL_IS_FLOAT
+    union { float f; uint32_t u; } b;
+    b.f = l->m * (a > BC_R(1e-30) ? a : BC_R(1e-30));
+    l->e += (int32_t)(b.u >> 23) - 127;
+    b.u = (b.u & 0x007FFFFFu) | 0x3F800000u;
+#else
+    union { double f; uint64_t u; } b;
+    b.f = l->m * (a > BC_R(1e-30) ? a : BC_R(1e-30));
+    l->e += (int32_t)(b.u >> 52) - 1023;
+    b.u = (b.u & 0x000FFFFFFFFFFFFFull) | 0x3FF0000000000000ull;
+#endif
+    l->m = b.f;
+}
+
+static inline real_t logsum_value(const logsum_t *l) {
+    return -(bc_log_fast(l->m) + (real_t)l->e * BC_R(0.69314718055994531));
 }
 
 static void rollout(const bc_mpc_prob_t *p, const real_t s0[BC_NS], const real_t *v,
                     real_t (*s)[BC_NS]) {
-    int k;
-    s[0][0] = s0[0]; s[0][1] = s0[1];
-    for (k = 0; k < p->horizon; k++) bc_alip_predict(&p->alip, s[k], &v[2 * k], s[k + 1]);
+    bc_alip_rollout(&p->alip, s0, v, p->horizon, s);
+}
+
+/* The cost, its one definition: f(V + alpha dV) with the states s + alpha ds (ws->s,
+ * ws->ds; the dynamics are linear, so a trial point needs no rollout). dv = 0: f(V)
+ * itself from ws->s (then V + 0 V = V exactly). BC_REAL_MAX outside a barrier. Needs
+ * set_bounds. */
+static real_t cost_at(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, const bc_mpc_ws_t *ws,
+                      const real_t v_prev[BC_NV], const real_t *v, const real_t *dv,
+                      real_t alpha) {
+    const real_t (*s)[BC_NS] = ws->s, (*ds)[BC_NS] = ws->ds;
+    const real_t wd0 = cfg->w_d[0], wd1 = cfg->w_d[1], ws0 = cfg->w_s[0], ws1 = cfg->w_s[1];
+    const real_t c0 = p->c[0], c1 = p->c[1], ib0 = ws->ib[0], ib1 = ws->ib[1];
+    const real_t ibc = ws->ib[2];
+    real_t f = BC_R(0.0), amin = BC_R(1.0), vp0 = v_prev[0], vp1 = v_prev[1];
+    logsum_t lv = { BC_R(1.0), 0 }, lc = { BC_R(1.0), 0 };
+    int k, n = p->horizon;
+    if (!dv) { dv = v; ds = s; alpha = BC_R(0.0); }
+    for (k = 0; k < n; k++) {
+        real_t v0 = v[2 * k] + alpha * dv[2 * k], v1 = v[2 * k + 1] + alpha * dv[2 * k + 1];
+        real_t x = s[k + 1][0] + alpha * ds[k + 1][0], l = s[k + 1][1] + alpha * ds[k + 1][1];
+        real_t a0 = bar_arg(v0, ib0), a1 = bar_arg(v1, ib1), ac = bar_arg(c0 * x + c1 * l, ibc);
+        f += wd0 * (v0 - vp0) * (v0 - vp0) + wd1 * (v1 - vp1) * (v1 - vp1)
+           + ws0 * x * x + ws1 * l * l;
+        amin = bc_min(amin, bc_min(ac, bc_min(a0, a1)));
+        logsum_mul(&lv, a0 * a1);
+        logsum_mul(&lc, ac);
+        vp0 = v0; vp1 = v1;
+    }
+    /* NaN anywhere makes f NaN through the quadratic terms. */
+    if (!(amin > BC_R(0.0))) return BC_REAL_MAX;
+    f += cfg->w_v2 * logsum_value(&lv) + cfg->w_cp * logsum_value(&lc);
+    return bc_isfinite(f) ? f : BC_REAL_MAX;
 }
 
 real_t bc_mpc_cost(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t *ws,
                    const real_t s0[BC_NS], const real_t v_prev[BC_NV], const real_t *v) {
-    real_t f = BC_R(0.0), b;
-    int k, i, n = p->horizon;
+    set_bounds(p, ws);
     rollout(p, s0, v, ws->s);
-    for (k = 0; k < n; k++) {
-        const real_t *vp = k == 0 ? v_prev : &v[2 * (k - 1)];
-        for (i = 0; i < BC_NV; i++) {
-            real_t dv = v[2 * k + i] - vp[i];
-            f += cfg->w_d[i] * dv * dv;
-            if (!bar(v[2 * k + i], p->vmax[i], &b, 0, 0)) return BC_REAL_MAX;
-            f += cfg->w_v2 * b;
-        }
-    }
-    for (k = 1; k <= n; k++) {
-        real_t y = p->c[0] * ws->s[k][0] + p->c[1] * ws->s[k][1];
-        f += cfg->w_s[0] * ws->s[k][0] * ws->s[k][0] + cfg->w_s[1] * ws->s[k][1] * ws->s[k][1];
-        if (!bar(y, ws->zeta_eff, &b, 0, 0)) return BC_REAL_MAX;
-        f += cfg->w_cp * b;
-    }
-    return bc_isfinite(f) ? f : BC_REAL_MAX;
+    return cost_at(cfg, p, ws, v_prev, v, 0, BC_R(0.0));
 }
 
-/* Stage derivatives of the state cost at s_k: gradient qs (2) and the barrier curvature
- * h (scalar, times c c^T). */
-static inline void state_derivs(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, real_t zeta,
-                         const real_t s[BC_NS], real_t qs[BC_NS], real_t *h) {
-    real_t y = p->c[0] * s[0] + p->c[1] * s[1], d1 = BC_R(0.0), d2 = BC_R(0.0);
-    (void)bar(y, zeta, 0, &d1, &d2);
-    qs[0] = BC_R(2.0) * cfg->w_s[0] * s[0] + cfg->w_cp * d1 * p->c[0];
-    qs[1] = BC_R(2.0) * cfg->w_s[1] * s[1] + cfg->w_cp * d1 * p->c[1];
-    *h = cfg->w_cp * d2;
+real_t bc_mpc_cost_along(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t *ws,
+                         const real_t v_prev[BC_NV], real_t alpha) {
+    set_bounds(p, ws);
+    return cost_at(cfg, p, ws, v_prev, &ws->v[0][0], &ws->dv[0][0], alpha);
+}
+
+/* Stage derivatives of the state cost at s_k from its capture-barrier derivatives
+ * b = [w_cp d/dy, w_cp d2/dy2]: gradient qs (2) and the barrier curvature h (times c c^T). */
+BC_MPC_INLINE void state_derivs(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p,
+                                const real_t s[BC_NS], const real_t b[2], real_t qs[BC_NS],
+                                real_t *h) {
+    qs[0] = BC_R(2.0) * cfg->w_s[0] * s[0] + b[0] * p->c[0];
+    qs[1] = BC_R(2.0) * cfg->w_s[1] * s[1] + b[0] * p->c[1];
+    *h = b[1];
 }
 
 void bc_mpc_grad(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t *ws,
                  const real_t s0[BC_NS], const real_t v_prev[BC_NV], const real_t *v,
                  real_t *grad) {
+    /* Constants in locals: the stores into ws (real_t, like them) could alias them, and
+     * each would be loaded again after every store. */
     const bc_alip_t *a = &p->alip;
-    real_t lam[BC_NS] = { BC_R(0.0), BC_R(0.0) };  /* adjoint d f / d s_{k+1} */
-    int k, i, n = p->horizon;
+    const real_t a00 = a->ad[0][0], a01 = a->ad[0][1], a10 = a->ad[1][0], a11 = a->ad[1][1];
+    const real_t b00 = a->bd[0][0], b01 = a->bd[0][1], b10 = a->bd[1][0], b11 = a->bd[1][1];
+    const real_t c0 = p->c[0], c1 = p->c[1];
+    const real_t ws0 = BC_R(2.0) * cfg->w_s[0], ws1 = BC_R(2.0) * cfg->w_s[1];
+    const real_t wd0 = BC_R(2.0) * cfg->w_d[0], wd1 = BC_R(2.0) * cfg->w_d[1];
+    const real_t wcp = BC_R(2.0) * cfg->w_cp, wv2 = BC_R(2.0) * cfg->w_v2;
+    real_t ib0, ib1, ibc;
+    /* lam: adjoint d f / d s_{k+1}; dn: 2 W_delta (v_{k+1} - v_k), 0 past the horizon */
+    real_t lam0 = BC_R(0.0), lam1 = BC_R(0.0), dn0 = BC_R(0.0), dn1 = BC_R(0.0);
+    int k, n = p->horizon;
+    set_bounds(p, ws);
+    ib0 = ws->ib[0]; ib1 = ws->ib[1]; ibc = ws->ib[2];
     rollout(p, s0, v, ws->s);
     for (k = n - 1; k >= 0; k--) {
-        real_t qs[BC_NS], h, l0, l1;
-        state_derivs(cfg, p, ws->zeta_eff, ws->s[k + 1], qs, &h);
-        lam[0] += qs[0];
-        lam[1] += qs[1];
-        for (i = 0; i < BC_NV; i++) {
-            real_t d1 = BC_R(0.0);
-            const real_t *vp = k == 0 ? v_prev : &v[2 * (k - 1)];
-            real_t gv = a->bd[0][i] * lam[0] + a->bd[1][i] * lam[1];
-            (void)bar(v[2 * k + i], p->vmax[i], 0, &d1, 0);
-            gv += cfg->w_v2 * d1 + BC_R(2.0) * cfg->w_d[i] * (v[2 * k + i] - vp[i]);
-            if (k + 1 < n) gv -= BC_R(2.0) * cfg->w_d[i] * (v[2 * (k + 1) + i] - v[2 * k + i]);
-            grad[2 * k + i] = gv;
-        }
+        const real_t *sk = ws->s[k + 1], *vp = k == 0 ? v_prev : &v[2 * (k - 1)];
+        const real_t v0 = v[2 * k], v1 = v[2 * k + 1];
+        real_t *bs = ws->bs[k + 1], (*bv)[2] = ws->bv[k];
+        real_t dc0, dc1, l0;
+        /* Barrier derivatives at V, kept for the Newton step (bc_mpc_newton_dir). */
+        bar_d(c0 * sk[0] + c1 * sk[1], ibc, wcp, bs);
+        bar_d(v0, ib0, wv2, bv[0]);
+        bar_d(v1, ib1, wv2, bv[1]);
+        lam0 += ws0 * sk[0] + bs[0] * c0;
+        lam1 += ws1 * sk[1] + bs[0] * c1;
+        dc0 = wd0 * (v0 - vp[0]);
+        dc1 = wd1 * (v1 - vp[1]);
+        grad[2 * k] = b00 * lam0 + b10 * lam1 + bv[0][0] + dc0 - dn0;
+        grad[2 * k + 1] = b01 * lam0 + b11 * lam1 + bv[1][0] + dc1 - dn1;
+        dn0 = dc0; dn1 = dc1;
         /* lam_k = q_k + A^T lam_{k+1}, ready for the next (earlier) stage. */
-        l0 = a->ad[0][0] * lam[0] + a->ad[1][0] * lam[1];
-        l1 = a->ad[0][1] * lam[0] + a->ad[1][1] * lam[1];
-        lam[0] = l0; lam[1] = l1;
+        l0 = a00 * lam0 + a10 * lam1;
+        lam1 = a01 * lam0 + a11 * lam1;
+        lam0 = l0;
     }
 }
 
@@ -150,7 +233,11 @@ void bc_mpc_hessian(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t
                     const real_t s0[BC_NS], const real_t *v, real_t *hess) {
     const bc_alip_t *a = &p->alip;
     int n = p->horizon, nv = 2 * n, j, l, k, i, r, c;
+    set_bounds(p, ws);
     rollout(p, s0, v, ws->s);
+    for (k = 1; k <= n; k++)
+        bar_d(p->c[0] * ws->s[k][0] + p->c[1] * ws->s[k][1], ws->ib[2], BC_R(2.0) * cfg->w_cp,
+              ws->bs[k]);
     for (r = 0; r < nv * nv; r++) hess[r] = BC_R(0.0);
     for (j = 0; j < n; j++) {
         for (l = 0; l < n; l++) {
@@ -170,7 +257,7 @@ void bc_mpc_hessian(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t
             }
             for (k = k0; k <= n; k++) {
                 real_t qs[BC_NS], h, q[2][2];
-                state_derivs(cfg, p, ws->zeta_eff, ws->s[k], qs, &h);
+                state_derivs(cfg, p, ws->s[k], ws->bs[k], qs, &h);
                 for (r = 0; r < 2; r++)
                     for (c = 0; c < 2; c++)
                         q[r][c] = (r == c ? BC_R(2.0) * cfg->w_s[r] : BC_R(0.0)) + h * p->c[r] * p->c[c];
@@ -192,10 +279,10 @@ void bc_mpc_hessian(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t
     }
     for (k = 0; k < n; k++) {
         for (i = 0; i < BC_NV; i++) {
-            real_t d2 = BC_R(0.0);
+            real_t b[2];
             int d = 2 * k + i;
-            (void)bar(v[d], p->vmax[i], 0, 0, &d2);
-            hess[d * nv + d] += cfg->w_v2 * d2 + BC_R(2.0) * cfg->w_d[i];
+            bar_d(v[d], ws->ib[i], BC_R(2.0) * cfg->w_v2, b);
+            hess[d * nv + d] += b[1] + BC_R(2.0) * cfg->w_d[i];
             if (k + 1 < n) {
                 hess[d * nv + d] += BC_R(2.0) * cfg->w_d[i];
                 hess[d * nv + d + 2] -= BC_R(2.0) * cfg->w_d[i];
@@ -212,127 +299,108 @@ int bc_mpc_newton_dir(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws
      * Yw = L^-1 (2 Wd), yq = L^-1 qu, the update is symmetric by construction:
      *   Pss <- Qzz_ss - Y^T Y,  Psw <- Y^T Yw,  Pww <- 2 Wd - Yw^T Yw,
      *   ps  <- qz_s - Y^T yq,   pw  <- -g_delta + Yw^T yq,
-     *   K = -L^-T [Y | -Yw],    kff = -L^-T yq. */
-    const real_t (*A)[2] = p->alip.ad, (*B)[2] = p->alip.bd;
+     *   K = -L^-T [Y | -Yw],    kff = -L^-T yq.
+     * Scalars throughout (Pss = [[p00, p01], [p01, p11]], Psw = [[w00, w01], [w10, w11]],
+     * Pww = [[q00, q01], [q01, q11]]): in registers, and no store into ws can alias them. */
+    const bc_alip_t *al = &p->alip;
+    const real_t a00 = al->ad[0][0], a01 = al->ad[0][1], a10 = al->ad[1][0], a11 = al->ad[1][1];
+    const real_t b00 = al->bd[0][0], b01 = al->bd[0][1], b10 = al->bd[1][0], b11 = al->bd[1][1];
     const real_t c0 = p->c[0], c1 = p->c[1];
     const real_t wd0 = BC_R(2.0) * cfg->w_d[0], wd1 = BC_R(2.0) * cfg->w_d[1];
     const real_t ws0 = BC_R(2.0) * cfg->w_s[0], ws1 = BC_R(2.0) * cfg->w_s[1];
-    real_t pss[2][2], psw[2][2], pww[2][2], ps[2], pw[2];
-    int n = p->horizon, k, i, r;
+    real_t p00, p01, p11, w00 = BC_R(0.0), w01 = BC_R(0.0), w10 = BC_R(0.0), w11 = BC_R(0.0);
+    real_t q00 = BC_R(0.0), q01 = BC_R(0.0), q11 = BC_R(0.0), ps0, ps1;
+    real_t pw0 = BC_R(0.0), pw1 = BC_R(0.0);
+    int n = p->horizon, k;
     {
-        real_t qs[BC_NS], h;
-        state_derivs(cfg, p, ws->zeta_eff, ws->s[n], qs, &h);
-        pss[0][0] = ws0 + h * c0 * c0; pss[0][1] = h * c0 * c1; pss[1][0] = pss[0][1];
-        pss[1][1] = ws1 + h * c1 * c1;
-        psw[0][0] = psw[0][1] = psw[1][0] = psw[1][1] = BC_R(0.0);
-        pww[0][0] = pww[0][1] = pww[1][0] = pww[1][1] = BC_R(0.0);
-        ps[0] = qs[0]; ps[1] = qs[1]; pw[0] = pw[1] = BC_R(0.0);
+        const real_t *b = ws->bs[n], *sn = ws->s[n];
+        p00 = ws0 + b[1] * c0 * c0; p01 = b[1] * c0 * c1; p11 = ws1 + b[1] * c1 * c1;
+        ps0 = ws0 * sn[0] + b[0] * c0; ps1 = ws1 * sn[1] + b[0] * c1;
     }
     for (k = n - 1; k >= 0; k--) {
-        real_t pb[2][2], t[2][2], qus[2][2], quu00, quu01, quu11, qu[2], gd[2];
-        real_t l00, l10, l11, y[2][2], yw00, yw10, yw11, yq0, yq1;
-        for (r = 0; r < 2; r++) {  /* pb = Pss B */
-            pb[r][0] = pss[r][0] * B[0][0] + pss[r][1] * B[1][0];
-            pb[r][1] = pss[r][0] * B[0][1] + pss[r][1] * B[1][1];
-        }
-        for (i = 0; i < 2; i++) {
-            real_t d1 = BC_R(0.0), d2 = BC_R(0.0);
-            const real_t vp = k == 0 ? v_prev[i] : ws->v[k - 1][i];
-            (void)bar(ws->v[k][i], p->vmax[i], 0, &d1, &d2);
-            gd[i] = BC_R(2.0) * cfg->w_d[i] * (ws->v[k][i] - vp);
-            qu[i] = cfg->w_v2 * d1 + gd[i] + B[0][i] * ps[0] + B[1][i] * ps[1] + pw[i];
-            /* t = B^T Pss + Psw^T (input x state) */
-            t[i][0] = pb[0][i] + psw[0][i];
-            t[i][1] = pb[1][i] + psw[1][i];
-            if (i == 0) quu00 = cfg->w_v2 * d2 + wd0 + lambda;
-            else quu11 = cfg->w_v2 * d2 + wd1 + lambda;
-        }
-        /* Quu += B^T Pss B + B^T Psw + Psw^T B + Pww */
-        quu00 += B[0][0] * pb[0][0] + B[1][0] * pb[1][0]
-               + BC_R(2.0) * (B[0][0] * psw[0][0] + B[1][0] * psw[1][0]) + pww[0][0];
-        quu11 += B[0][1] * pb[0][1] + B[1][1] * pb[1][1]
-               + BC_R(2.0) * (B[0][1] * psw[0][1] + B[1][1] * psw[1][1]) + pww[1][1];
-        quu01 = B[0][0] * pb[0][1] + B[1][0] * pb[1][1]
-              + B[0][0] * psw[0][1] + B[1][0] * psw[1][1]
-              + psw[0][0] * B[0][1] + psw[1][0] * B[1][1] + pww[0][1];
-        for (i = 0; i < 2; i++) {  /* Quz_s = t A */
-            qus[i][0] = t[i][0] * A[0][0] + t[i][1] * A[1][0];
-            qus[i][1] = t[i][0] * A[0][1] + t[i][1] * A[1][1];
-        }
+        const real_t (*bv)[2] = ws->bv[k], *vk = ws->v[k], *vp = k == 0 ? v_prev : ws->v[k - 1];
+        real_t pb00, pb01, pb10, pb11, t00, t01, t10, t11, u00, u01, u10, u11;
+        real_t quu00, quu01, quu11, qu0, qu1, gd0, gd1;
+        real_t il00, l10, l11, il11, y00, y01, y10, y11, yw00, yw10, yw11, yq0, yq1, x1;
+        /* pb = Pss B; t = B^T Pss + Psw^T (input x state); Quz_s = t A */
+        pb00 = p00 * b00 + p01 * b10; pb01 = p00 * b01 + p01 * b11;
+        pb10 = p01 * b00 + p11 * b10; pb11 = p01 * b01 + p11 * b11;
+        gd0 = wd0 * (vk[0] - vp[0]);
+        gd1 = wd1 * (vk[1] - vp[1]);
+        qu0 = bv[0][0] + gd0 + b00 * ps0 + b10 * ps1 + pw0;
+        qu1 = bv[1][0] + gd1 + b01 * ps0 + b11 * ps1 + pw1;
+        t00 = pb00 + w00; t01 = pb10 + w10;
+        t10 = pb01 + w01; t11 = pb11 + w11;
+        u00 = t00 * a00 + t01 * a10; u01 = t00 * a01 + t01 * a11;
+        u10 = t10 * a00 + t11 * a10; u11 = t10 * a01 + t11 * a11;
+        /* Quu = input curvature + B^T Pss B + B^T Psw + Psw^T B + Pww */
+        quu00 = bv[0][1] + wd0 + lambda + b00 * pb00 + b10 * pb10
+              + BC_R(2.0) * (b00 * w00 + b10 * w10) + q00;
+        quu11 = bv[1][1] + wd1 + lambda + b01 * pb01 + b11 * pb11
+              + BC_R(2.0) * (b01 * w01 + b11 * w11) + q11;
+        quu01 = b00 * pb01 + b10 * pb11 + b00 * w01 + b10 * w11 + w00 * b01 + w10 * b11 + q01;
+        /* L = [[l00, 0], [l10, l11]]; only 1/l00 and 1/l11 are needed (two divisions a
+         * stage, not nineteen). */
         if (!(quu00 > BC_R(0.0)) || !bc_isfinite(quu00)) return BC_ERR_NOT_PD;
-        l00 = bc_sqrt(quu00);
-        l10 = quu01 / l00;
+        il00 = BC_R(1.0) / bc_sqrt(quu00);
+        l10 = quu01 * il00;
         l11 = quu11 - l10 * l10;
         if (!(l11 > BC_R(64.0) * BC_EPS * quu11) || !bc_isfinite(l11)) return BC_ERR_NOT_PD;
-        l11 = bc_sqrt(l11);
-        for (i = 0; i < 2; i++) {
-            y[0][i] = qus[0][i] / l00;
-            y[1][i] = (qus[1][i] - l10 * y[0][i]) / l11;
-        }
-        yw00 = wd0 / l00;
-        yw10 = -l10 * yw00 / l11;
-        yw11 = wd1 / l11;
-        yq0 = qu[0] / l00;
-        yq1 = (qu[1] - l10 * yq0) / l11;
-        {   /* K = -L^-T [Y | -Yw], kff = -L^-T yq */
-            real_t x1;
-            for (i = 0; i < 2; i++) {
-                x1 = y[1][i] / l11;
-                ws->kfb[k][1][i] = -x1;
-                ws->kfb[k][0][i] = -(y[0][i] - l10 * x1) / l00;
-            }
-            x1 = -yw10 / l11;
-            ws->kfb[k][1][2] = -x1;
-            ws->kfb[k][0][2] = -(-yw00 - l10 * x1) / l00;
-            x1 = -yw11 / l11;
-            ws->kfb[k][1][3] = -x1;
-            ws->kfb[k][0][3] = -(BC_R(0.0) - l10 * x1) / l00;
-            x1 = yq1 / l11;
-            ws->kff[k][1] = -x1;
-            ws->kff[k][0] = -(yq0 - l10 * x1) / l00;
-        }
+        il11 = BC_R(1.0) / bc_sqrt(l11);
+        y00 = u00 * il00; y01 = u01 * il00;
+        y10 = (u10 - l10 * y00) * il11; y11 = (u11 - l10 * y01) * il11;
+        yw00 = wd0 * il00;
+        yw10 = -l10 * yw00 * il11;
+        yw11 = wd1 * il11;
+        yq0 = qu0 * il00;
+        yq1 = (qu1 - l10 * yq0) * il11;
+        /* K = -L^-T [Y | -Yw], kff = -L^-T yq */
+        x1 = y10 * il11;
+        ws->kfb[k][1][0] = -x1; ws->kfb[k][0][0] = -(y00 - l10 * x1) * il00;
+        x1 = y11 * il11;
+        ws->kfb[k][1][1] = -x1; ws->kfb[k][0][1] = -(y01 - l10 * x1) * il00;
+        x1 = -yw10 * il11;
+        ws->kfb[k][1][2] = -x1; ws->kfb[k][0][2] = (yw00 + l10 * x1) * il00;
+        x1 = -yw11 * il11;
+        ws->kfb[k][1][3] = -x1; ws->kfb[k][0][3] = (l10 * x1) * il00;
+        x1 = yq1 * il11;
+        ws->kff[k][1] = -x1; ws->kff[k][0] = -(yq0 - l10 * x1) * il00;
         if (k == 0) break;
         {
-            real_t qs[BC_NS], h, pa[2][2], n00, n01, n11, nps0, nps1;
-            state_derivs(cfg, p, ws->zeta_eff, ws->s[k], qs, &h);
-            for (r = 0; r < 2; r++) {  /* pa = Pss A */
-                pa[r][0] = pss[r][0] * A[0][0] + pss[r][1] * A[1][0];
-                pa[r][1] = pss[r][0] * A[0][1] + pss[r][1] * A[1][1];
-            }
-            /* Qzz_ss = Q_k + A^T Pss A, minus Y^T Y */
-            n00 = ws0 + h * c0 * c0 + A[0][0] * pa[0][0] + A[1][0] * pa[1][0]
-                - (y[0][0] * y[0][0] + y[1][0] * y[1][0]);
-            n01 = h * c0 * c1 + A[0][0] * pa[0][1] + A[1][0] * pa[1][1]
-                - (y[0][0] * y[0][1] + y[1][0] * y[1][1]);
-            n11 = ws1 + h * c1 * c1 + A[0][1] * pa[0][1] + A[1][1] * pa[1][1]
-                - (y[0][1] * y[0][1] + y[1][1] * y[1][1]);
-            nps0 = qs[0] + A[0][0] * ps[0] + A[1][0] * ps[1] - (y[0][0] * yq0 + y[1][0] * yq1);
-            nps1 = qs[1] + A[0][1] * ps[0] + A[1][1] * ps[1] - (y[0][1] * yq0 + y[1][1] * yq1);
+            const real_t *b = ws->bs[k], *sk = ws->s[k];
+            const real_t h = b[1], qs0 = ws0 * sk[0] + b[0] * c0, qs1 = ws1 * sk[1] + b[0] * c1;
+            /* pa = Pss A; Qzz_ss = Q_k + A^T Pss A, minus Y^T Y */
+            const real_t pa00 = p00 * a00 + p01 * a10, pa01 = p00 * a01 + p01 * a11;
+            const real_t pa10 = p01 * a00 + p11 * a10, pa11 = p01 * a01 + p11 * a11;
+            const real_t n00 = ws0 + h * c0 * c0 + a00 * pa00 + a10 * pa10 - (y00 * y00 + y10 * y10);
+            const real_t n01 = h * c0 * c1 + a00 * pa01 + a10 * pa11 - (y00 * y01 + y10 * y11);
+            const real_t n11 = ws1 + h * c1 * c1 + a01 * pa01 + a11 * pa11 - (y01 * y01 + y11 * y11);
+            const real_t nps0 = qs0 + a00 * ps0 + a10 * ps1 - (y00 * yq0 + y10 * yq1);
+            const real_t nps1 = qs1 + a01 * ps0 + a11 * ps1 - (y01 * yq0 + y11 * yq1);
             /* Psw = Y^T Yw (Yw lower triangular: [[yw00, 0], [yw10, yw11]]) */
-            psw[0][0] = y[0][0] * yw00 + y[1][0] * yw10;
-            psw[0][1] = y[1][0] * yw11;
-            psw[1][0] = y[0][1] * yw00 + y[1][1] * yw10;
-            psw[1][1] = y[1][1] * yw11;
-            pww[0][0] = wd0 - (yw00 * yw00 + yw10 * yw10);
-            pww[0][1] = -(yw10 * yw11);
-            pww[1][0] = pww[0][1];
-            pww[1][1] = wd1 - yw11 * yw11;
-            pw[0] = -gd[0] + yw00 * yq0 + yw10 * yq1;
-            pw[1] = -gd[1] + yw11 * yq1;
-            pss[0][0] = n00; pss[0][1] = n01; pss[1][0] = n01; pss[1][1] = n11;
-            ps[0] = nps0; ps[1] = nps1;
+            w00 = y00 * yw00 + y10 * yw10; w01 = y10 * yw11;
+            w10 = y01 * yw00 + y11 * yw10; w11 = y11 * yw11;
+            q00 = wd0 - (yw00 * yw00 + yw10 * yw10);
+            q01 = -(yw10 * yw11);
+            q11 = wd1 - yw11 * yw11;
+            pw0 = -gd0 + yw00 * yq0 + yw10 * yq1;
+            pw1 = -gd1 + yw11 * yq1;
+            p00 = n00; p01 = n01; p11 = n11;
+            ps0 = nps0; ps1 = nps1;
         }
     }
-    {   /* forward pass: z_0 = 0 */
+    {   /* forward pass: z_0 = 0, dv_k = kff_k + K_k z_k, ds_{k+1} = A ds_k + B dv_k */
         real_t z0 = BC_R(0.0), z1 = BC_R(0.0), z2 = BC_R(0.0), z3 = BC_R(0.0);
         ws->ds[0][0] = ws->ds[0][1] = BC_R(0.0);
         for (k = 0; k < n; k++) {
-            for (i = 0; i < 2; i++)
-                ws->dv[k][i] = ws->kff[k][i] + ws->kfb[k][i][0] * z0 + ws->kfb[k][i][1] * z1
-                             + ws->kfb[k][i][2] * z2 + ws->kfb[k][i][3] * z3;
-            bc_alip_predict(&p->alip, ws->ds[k], ws->dv[k], ws->ds[k + 1]);
-            z0 = ws->ds[k + 1][0]; z1 = ws->ds[k + 1][1];
-            z2 = ws->dv[k][0]; z3 = ws->dv[k][1];
+            const real_t (*K)[4] = ws->kfb[k];
+            const real_t d0 = ws->kff[k][0] + K[0][0] * z0 + K[0][1] * z1 + K[0][2] * z2 + K[0][3] * z3;
+            const real_t d1 = ws->kff[k][1] + K[1][0] * z0 + K[1][1] * z1 + K[1][2] * z2 + K[1][3] * z3;
+            const real_t s0 = a00 * z0 + a01 * z1 + b00 * d0 + b01 * d1;
+            const real_t s1 = a10 * z0 + a11 * z1 + b10 * d0 + b11 * d1;
+            ws->dv[k][0] = d0; ws->dv[k][1] = d1;
+            ws->ds[k + 1][0] = s0; ws->ds[k + 1][1] = s1;
+            z0 = s0; z1 = s1; z2 = d0; z3 = d1;
         }
     }
     return BC_OK;
@@ -365,51 +433,30 @@ void bc_mpc_shift(const bc_mpc_prob_t *p, bc_mpc_ws_t *ws, real_t frac) {
             ws->v[k][i] += frac * (ws->v[k + 1][i] - ws->v[k][i]);
 }
 
-/* Largest step along (dv, ds) keeping every barrier argument strictly inside. */
+/* Largest step along (dv, ds) keeping every barrier argument strictly inside: the least
+ * ratio (bound - x) / |d| over the terms moving toward a bound. The ratios are compared
+ * cross-multiplied (num * best_den < best_num * den, both denominators > 0), so a single
+ * division gives the result. */
 static real_t max_step(const bc_mpc_prob_t *p, const bc_mpc_ws_t *ws) {
-    real_t amax = BC_REAL_MAX;
+    real_t bn = BC_REAL_MAX, bd = BC_R(1.0);
     int k, i, n = p->horizon;
     for (k = 0; k < n; k++) {
         for (i = 0; i < BC_NV; i++) {
             real_t d = ws->dv[k][i], x = ws->v[k][i], b = p->vmax[i];
-            if (d > BC_R(0.0)) amax = bc_min(amax, (b - x) / d);
-            else if (d < BC_R(0.0)) amax = bc_min(amax, (-b - x) / d);
+            real_t num = d > BC_R(0.0) ? b - x : b + x, den = bc_fabs(d);
+            if (num * bd < bn * den) { bn = num; bd = den; }
         }
     }
     for (k = 1; k <= n; k++) {
         real_t y = p->c[0] * ws->s[k][0] + p->c[1] * ws->s[k][1];
         real_t d = p->c[0] * ws->ds[k][0] + p->c[1] * ws->ds[k][1], b = ws->zeta_eff;
-        if (d > BC_R(0.0)) amax = bc_min(amax, (b - y) / d);
-        else if (d < BC_R(0.0)) amax = bc_min(amax, (-b - y) / d);
+        real_t num = d > BC_R(0.0) ? b - y : b + y, den = bc_fabs(d);
+        if (num * bd < bn * den) { bn = num; bd = den; }
     }
-    return amax;
+    return bn < BC_REAL_MAX ? bn / bd : BC_REAL_MAX;
 }
 
 static real_t norm2(const real_t *x, int n) { return bc_sqrt(bc_la_dot(x, x, n)); }
-
-/* f(V + alpha dV) from the states s + alpha ds (linear dynamics: no rollout). */
-static real_t cost_along(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, const bc_mpc_ws_t *ws,
-                         const real_t v_prev[BC_NV], real_t alpha) {
-    real_t f = BC_R(0.0), b;
-    int k, i, n = p->horizon;
-    for (k = 0; k < n; k++) {
-        for (i = 0; i < BC_NV; i++) {
-            real_t v = ws->v[k][i] + alpha * ws->dv[k][i];
-            real_t vp = k == 0 ? v_prev[i] : ws->v[k - 1][i] + alpha * ws->dv[k - 1][i];
-            f += cfg->w_d[i] * (v - vp) * (v - vp);
-            if (!bar(v, p->vmax[i], &b, 0, 0)) return BC_REAL_MAX;
-            f += cfg->w_v2 * b;
-        }
-        {
-            real_t x = ws->s[k + 1][0] + alpha * ws->ds[k + 1][0];
-            real_t l = ws->s[k + 1][1] + alpha * ws->ds[k + 1][1];
-            f += cfg->w_s[0] * x * x + cfg->w_s[1] * l * l;
-            if (!bar(p->c[0] * x + p->c[1] * l, ws->zeta_eff, &b, 0, 0)) return BC_REAL_MAX;
-            f += cfg->w_cp * b;
-        }
-    }
-    return bc_isfinite(f) ? f : BC_REAL_MAX;
-}
 
 #define BC_MPC_ITER_HARD_MAX 200  /* compile-time bound on any cap */
 
@@ -447,7 +494,8 @@ void bc_mpc_solve(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t *
             f = bc_mpc_cost(cfg, p, ws, s0, v_prev, v);
         }
     }
-    /* Invariant at the top of each pass: ws->s holds the states of V, f = f(V). */
+    /* Invariant at the top of each pass: f = f(V); the gradient then leaves ws->s the
+     * states of V, which the line search moves along ds. */
     for (pass = 0; pass <= BC_MPC_ITER_HARD_MAX; pass++) {
         real_t gd, alpha, amax, ft = BC_REAL_MAX, step;
         int ls, accepted = 0, newton_ok = 0;
@@ -480,7 +528,7 @@ void bc_mpc_solve(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t *
                                                                         : cfg->ngd_alpha0);
         alpha = bc_min(alpha, cfg->ftb_tau * amax);
         for (ls = 0; ls < ls_max; ls++) {
-            ft = cost_along(cfg, p, ws, v_prev, alpha);
+            ft = cost_at(cfg, p, ws, v_prev, v, dv, alpha);
             /* Armijo, with the cost's round-off allowed for: in float32 near the optimum
              * the predicted decrease is below the noise of f, and backtracking on noise
              * only burns the tick. */
@@ -491,11 +539,8 @@ void bc_mpc_solve(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *p, bc_mpc_ws_t *
             alpha *= cfg->ls_beta;
         }
         if (!accepted) { code = BC_MPC_ZERO_CHANGE; break; }
+        /* ws->s is not moved along: the gradient that follows rolls V out again. */
         for (k = 0; k < nv; k++) v[k] += alpha * dv[k];
-        for (k = 1; k <= n; k++) {
-            ws->s[k][0] += alpha * ws->ds[k][0];
-            ws->s[k][1] += alpha * ws->ds[k][1];
-        }
         it++;
         step = alpha * norm2(dv, nv);
         /* No change: a step below the threshold, or a decrease lost in round-off. */

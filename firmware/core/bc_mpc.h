@@ -84,6 +84,9 @@ typedef struct {
     real_t ds[BC_P_MAX + 1][BC_NS]; /* state change along dv */
     real_t kfb[BC_P_MAX][BC_NV][4]; /* Riccati feedback on z = [ds, dv_prev] */
     real_t kff[BC_P_MAX][BC_NV];    /* Riccati feed-forward */
+    real_t bs[BC_P_MAX + 1][2];     /* capture barrier at s_k: w_cp d/dy, w_cp d2/dy2 */
+    real_t bv[BC_P_MAX][BC_NV][2];  /* input barriers at v_k: w_v2 d/dv, w_v2 d2/dv2 */
+    real_t ib[BC_NV + 1];           /* 1/vmax_Lc, 1/vmax_ua, 1/zeta_eff in use */
     real_t zeta_eff;                /* capture bound in use (relaxed if flagged) */
     int valid;                      /* v holds a previous solution */
 } bc_mpc_ws_t;
@@ -115,7 +118,13 @@ void bc_mpc_guess(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *prob, bc_mpc_ws_
  * also fills ws->s. V is (P x 2) row-major. */
 real_t bc_mpc_cost(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *prob, bc_mpc_ws_t *ws,
                    const real_t s0[BC_NS], const real_t v_prev[BC_NV], const real_t *v);
-/* Analytic gradient at V (P x 2) into grad (P x 2); V must be strictly feasible. */
+/* The line search's cost f(ws->v + alpha ws->dv), from the states ws->s + alpha ws->ds
+ * (no rollout). The same function as bc_mpc_cost: at alpha = 0, with ws->s the states
+ * of ws->v, the two are equal to the bit. */
+real_t bc_mpc_cost_along(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *prob, bc_mpc_ws_t *ws,
+                         const real_t v_prev[BC_NV], real_t alpha);
+/* Analytic gradient at V (P x 2) into grad (P x 2); V must be strictly feasible. Also
+ * fills ws->s and the barrier derivatives ws->bs, ws->bv that bc_mpc_newton_dir uses. */
 void bc_mpc_grad(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *prob, bc_mpc_ws_t *ws,
                  const real_t s0[BC_NS], const real_t v_prev[BC_NV], const real_t *v,
                  real_t *grad);
@@ -125,8 +134,8 @@ void bc_mpc_hessian(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *prob, bc_mpc_w
                     const real_t s0[BC_NS], const real_t *v, real_t *hess);
 /* Newton direction at ws->v by the Riccati recursion into ws->dv (and the state change
  * into ws->ds); returns BC_OK or BC_ERR_NOT_PD. lambda >= 0 is Levenberg damping added to
- * the input curvature. ws->s must hold the states of ws->v, as bc_mpc_cost and
- * bc_mpc_grad leave them (the solve always has them, so no rollout is repeated here). */
+ * the input curvature. ws->s and the barrier derivatives must be those of ws->v, as
+ * bc_mpc_grad at ws->v leaves them (the solve always has them, so nothing is repeated). */
 int bc_mpc_newton_dir(const bc_mpc_cfg_t *cfg, const bc_mpc_prob_t *prob, bc_mpc_ws_t *ws,
                       const real_t v_prev[BC_NV], real_t lambda);
 #endif

@@ -196,9 +196,84 @@ static void test_ngd(void) {
     BC_CHECK(r.code != BC_MPC_DIVERGED);
 }
 
+/* The cost by its definition (docs/mpc_cost.md) in double with libm's log, from V's
+ * rollout in double: the reference for the core's product-of-arguments barrier sum. */
+static double cost_ref(const real_t s0[2], const real_t vp[2], const real_t *v, int n) {
+    const bc_alip_t *a = &prob.alip;
+    double s[2] = { (double)s0[0], (double)s0[1] }, u[2] = { (double)vp[0], (double)vp[1] };
+    double f = 0.0, z = (double)ws.zeta_eff;
+    int k, i;
+    for (k = 0; k < n; k++) {
+        double x = (double)v[2 * k], l = (double)v[2 * k + 1], y, sn0, sn1;
+        for (i = 0; i < 2; i++) {
+            double vi = i == 0 ? x : l, b = (double)prob.vmax[i];
+            f += (double)cfg.w_d[i] * (vi - u[i]) * (vi - u[i]);
+            f += (double)cfg.w_v2 * (log(b * b) - log(b * b - vi * vi));
+        }
+        sn0 = (double)a->ad[0][0] * s[0] + (double)a->ad[0][1] * s[1] + (double)a->bd[0][0] * x
+            + (double)a->bd[0][1] * l;
+        sn1 = (double)a->ad[1][0] * s[0] + (double)a->ad[1][1] * s[1] + (double)a->bd[1][0] * x
+            + (double)a->bd[1][1] * l;
+        s[0] = sn0; s[1] = sn1; u[0] = x; u[1] = l;
+        y = (double)prob.c[0] * s[0] + (double)prob.c[1] * s[1];
+        f += (double)cfg.w_s[0] * s[0] * s[0] + (double)cfg.w_s[1] * s[1] * s[1];
+        f += (double)cfg.w_cp * (log(z * z) - log(z * z - y * y));
+    }
+    return f;
+}
+
+/* Issue 15 item 4: one cost function. The line search's cost (bc_mpc_cost_along, from
+ * s + alpha ds without a rollout) is bc_mpc_cost's function: equal to the bit at
+ * alpha = 0, equal to round-off at a step, +inf past the barrier like bc_mpc_cost; and
+ * both agree with the definition evaluated in double with libm's log (the core sums the
+ * barrier logs as one log of the product of their arguments). Inputs pushed to 0.999 of
+ * their bounds put barrier arguments near 2e-3. */
+static void test_cost_one_definition(void) {
+    static real_t v[2 * BC_P_MAX], g[2 * BC_P_MAX], vt[2 * BC_P_MAX];
+    real_t s0[2], vp[2];
+    unsigned seed = 9091u;
+    int trial, n = 20, i, k, n_feas = 0;
+    double worst_ref = 0.0;
+    setup(n);
+    for (trial = 0; trial < 30; trial++) {
+        real_t f0, fa, ft, alphas[3] = { BC_R(0.5), BC_R(0.125), BC_R(1.0) };
+        double fr;
+        int j;
+        random_point(&seed, s0, vp, v, n);
+        if (trial % 4 == 3) v[2 * (trial % n) + 1] = BC_R(0.999) * prob.vmax[1];
+        for (k = 0; k < n; k++) { ws.v[k][0] = v[2 * k]; ws.v[k][1] = v[2 * k + 1]; }
+        f0 = bc_mpc_cost(&cfg, &prob, &ws, s0, vp, v);
+        if (!(f0 < BC_REAL_MAX)) continue;   /* a random point beyond the capture barrier */
+        n_feas++;
+        fr = cost_ref(s0, vp, v, n);
+        worst_ref = fmax(worst_ref, fabs((double)f0 - fr) / fabs(fr));
+        BC_CHECK_NEAR(f0, fr, (BC_REAL_IS_FLOAT ? 2e-6 : 1e-13) * fabs(fr));
+        bc_mpc_grad(&cfg, &prob, &ws, s0, vp, v, g);
+        BC_CHECK(bc_mpc_newton_dir(&cfg, &prob, &ws, vp, BC_R(0.0)) == BC_OK);
+        fa = bc_mpc_cost_along(&cfg, &prob, &ws, vp, BC_R(0.0));
+        BC_CHECK(fa == f0);
+        for (j = 0; j < 3; j++) {
+            for (i = 0; i < 2 * n; i++) vt[i] = v[i] + alphas[j] * (&ws.dv[0][0])[i];
+            fa = bc_mpc_cost_along(&cfg, &prob, &ws, vp, alphas[j]);
+            ft = bc_mpc_cost(&cfg, &prob, &ws, s0, vp, vt);   /* rollout: ws.s moves */
+            BC_CHECK((fa < BC_REAL_MAX) == (ft < BC_REAL_MAX));
+            if (fa < BC_REAL_MAX && ft < BC_REAL_MAX)
+                BC_CHECK_NEAR(fa, ft, (BC_REAL_IS_FLOAT ? 1e-5 : 1e-12) * fabs((double)ft));
+            (void)bc_mpc_cost(&cfg, &prob, &ws, s0, vp, v);    /* ws.s back to V's */
+        }
+        /* Past the nearest bound along dV both are +inf. */
+        for (i = 0; i < 2 * n; i++) vt[i] = v[i] + BC_R(1e3) * (&ws.dv[0][0])[i];
+        BC_CHECK(bc_mpc_cost_along(&cfg, &prob, &ws, vp, BC_R(1e3)) == BC_REAL_MAX);
+        BC_CHECK(bc_mpc_cost(&cfg, &prob, &ws, s0, vp, vt) == BC_REAL_MAX);
+    }
+    BC_CHECK(n_feas >= 15);
+    printf("  cost vs libm double definition: %d points, worst relative difference %.2e\n",
+           n_feas, worst_ref);
+}
+
 const bc_test_case_t bc_tests_mpc[] = {
     {"alip_expm", test_alip_expm}, {"grad_hess_fd", test_grad_hess_fd},
     {"newton_dir_dense", test_newton_dir_dense}, {"break_codes", test_break_codes},
     {"infeasible_start", test_infeasible_start}, {"cold_converges", test_cold_converges},
-    {"ngd", test_ngd} };
-const int bc_tests_mpc_count = 7;
+    {"ngd", test_ngd}, {"cost_one_definition", test_cost_one_definition} };
+const int bc_tests_mpc_count = 8;
