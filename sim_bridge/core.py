@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 _D = C.POINTER(C.c_double)
 
 MODES = {0: "INIT", 1: "STANDBY", 2: "BALANCE", 3: "FAULT"}
-REJECTS = {0: "accepted", 1: "nonfinite", 2: "range", 3: "seq", 4: "stale"}
+REJECTS = {0: "accepted", 1: "nonfinite", 2: "range", 3: "seq", 4: "stale", 5: "unconfigured"}
 FAULT_BITS = {0x01: "input", 0x02: "seq", 0x04: "stale", 0x08: "watchdog", 0x10: "solver",
               0x20: "joint", 0x40: "saturated", 0x80: "falling"}
 SOLVERS = {"newton": 0, "ngd": 1}

@@ -1,3 +1,4 @@
+#include <stddef.h>
 #include "bc_ctrl.h"
 #include "bc_marks.h"
 
@@ -16,6 +17,7 @@ const char *bc_reject_str(int r) {
     case BC_REJ_RANGE: return "input out of range";
     case BC_REJ_SEQ: return "duplicate or out-of-order sequence";
     case BC_REJ_STALE: return "time stamp not advancing";
+    case BC_REJ_UNCONFIGURED: return "controller not configured";
     default: return "unknown";
     }
 }
@@ -104,11 +106,13 @@ static void est_reset(bc_ctrl_t *c) {
 int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
     int i, n;
     if (!c || !cfg) return BC_ERR_ARG;
-    if (bc_ctrl_cfg_validate(cfg, &c->cfg_field) != BC_OK) return BC_ERR_CONFIG;
-    c->cfg = cfg;
+    /* INIT, unconfigured (cfg NULL), until the end: a failure below leaves it so. */
+    c->cfg = NULL;
     c->isr.mode = BC_MODE_INIT;
     c->isr.faults = 0u;
     for (i = 0; i < BC_REJ_N; i++) c->isr.rejects[i] = 0u;
+    if (bc_ctrl_cfg_validate(cfg, &c->cfg_field) != BC_OK) return BC_ERR_CONFIG;
+    c->cfg = cfg;
     c->isr.last_seq = 0u; c->isr.last_t_us = 0u;
     c->isr.have_input = 0;
     c->isr.have_qd = 0;
@@ -125,8 +129,10 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
     c->isr.reject_streak = 0; c->isr.reject_bits = 0u;
     est_reset(c);
     if (bc_mpc_setup(&cfg->mpc, bc_model_total_mass(&cfg->model), cfg->model.g, c->isr.h_ref,
-                     &c->task.prob) != BC_OK)
+                     &c->task.prob) != BC_OK) {
+        c->cfg = NULL;   /* not reached: validation covers bc_mpc_setup's checks */
         return BC_ERR_CONFIG;
+    }
     c->task.prob_h = c->isr.h_ref;
     c->task.lc_nom = c->task.prob.vmax[0];
     c->task.ws.valid = 0;
@@ -134,7 +140,7 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
     n = (int)((cfg->mpc.dt * BC_R(1e6)) / ((real_t)cfg->tick_us * (real_t)cfg->mpc_period_ticks)
               + BC_R(0.5));
     if (n < 1) n = 1;
-    if (n > BC_VHIST_MAX) return BC_ERR_CONFIG;
+    if (n > BC_VHIST_MAX) { c->cfg = NULL; return BC_ERR_CONFIG; }   /* as above */
     c->task.vhist_len = n;
     c->task.vhist_pos = 0;
     for (i = 0; i < BC_VHIST_MAX; i++) c->task.vhist[i][0] = c->task.vhist[i][1] = BC_R(0.0);
@@ -154,7 +160,18 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
     return BC_OK;
 }
 
+/* A controller whose init failed (INIT, cfg NULL): zero torque (no limits or gains are
+ * known; the drivers' own idle state), the input rejected and counted, no state. */
+static void unconfigured(bc_ctrl_t *c, bc_output_t *out) {
+    static const bc_output_t zero;
+    *out = zero;
+    out->mode = (int)BC_MODE_INIT;
+    out->reject = BC_REJ_UNCONFIGURED;
+    c->isr.rejects[BC_REJ_UNCONFIGURED]++;
+}
+
 void bc_ctrl_reset(bc_ctrl_t *c) {
+    if (!c->cfg) return;   /* INIT stays INIT until an init succeeds */
     c->isr.faults = 0u;
     c->isr.fail_streak = c->isr.sat_streak = c->isr.fall_streak = 0;
     c->isr.reject_streak = 0; c->isr.reject_bits = 0u;
@@ -394,6 +411,7 @@ void bc_ctrl_mpc_step(bc_ctrl_t *c) {
     bc_snapshot_t snap;
     bc_plan_t *pl;
     int tries, ok = 0, warm, next;
+    if (!cfg) return;
     for (tries = 0; tries < 4 && !ok; tries++) {
         uint32_t s1 = c->xfer.snap_seq;
         BC_BARRIER();
@@ -523,8 +541,10 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
 }
 
 void bc_ctrl_fast_step(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
-    uint32_t before = c->xfer.plans[c->xfer.plan_idx].seq;
+    uint32_t before;
     int fresh;
+    if (!c->cfg) { unconfigured(c, out); return; }   /* before reading any plan */
+    before = c->xfer.plans[c->xfer.plan_idx].seq;
     BC_MARK(tick_begin);
     fresh = estimate(c, in, out);
     control(c, fresh, before, out);
@@ -532,8 +552,10 @@ void bc_ctrl_fast_step(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
 }
 
 void bc_ctrl_step(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
-    uint32_t before = c->xfer.plans[c->xfer.plan_idx].seq;
+    uint32_t before;
     int fresh;
+    if (!c->cfg) { unconfigured(c, out); return; }   /* before reading any plan */
+    before = c->xfer.plans[c->xfer.plan_idx].seq;
     BC_MARK(tick_begin);
     fresh = estimate(c, in, out);
     if (fresh && c->isr.mode == BC_MODE_BALANCE
@@ -544,7 +566,9 @@ void bc_ctrl_step(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
 }
 
 void bc_ctrl_no_input(bc_ctrl_t *c, uint32_t now_us, bc_output_t *out) {
-    uint32_t before = c->xfer.plans[c->xfer.plan_idx].seq;
+    uint32_t before;
+    if (!c->cfg) { unconfigured(c, out); return; }
+    before = c->xfer.plans[c->xfer.plan_idx].seq;
     out->reject = BC_REJ_NONE;
     if (c->isr.have_input && now_us - c->isr.last_t_us > c->cfg->watchdog_us
         && c->isr.mode == BC_MODE_BALANCE)

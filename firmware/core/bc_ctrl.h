@@ -15,8 +15,10 @@
  *        publishes it by storing its index (one aligned word); the ISR only ever reads
  *        the published buffer, and cannot be preempted by the MPC task while it does.
  * Modes: INIT -> STANDBY (damping) -> BALANCE -> FAULT. FAULT is latched (damping
- * torque) until bc_ctrl_reset(). Whatever the input, every output torque is finite and
- * within +-tau_max. */
+ * torque) until bc_ctrl_reset(). INIT is a controller without a valid configuration
+ * (bc_ctrl_init failed; cfg NULL): every step outputs zero torque and rejects its input
+ * as BC_REJ_UNCONFIGURED, until an init succeeds. Whatever the input, every output
+ * torque is finite and within +-tau_max. */
 #ifndef BC_CTRL_H
 #define BC_CTRL_H
 #include "bc_types.h"
@@ -42,7 +44,9 @@ typedef enum { BC_MODE_INIT = 0, BC_MODE_STANDBY = 1, BC_MODE_BALANCE = 2, BC_MO
 
 /* Why this tick's input was rejected (0 = accepted). */
 typedef enum {
-    BC_REJ_NONE = 0, BC_REJ_NONFINITE, BC_REJ_RANGE, BC_REJ_SEQ, BC_REJ_STALE, BC_REJ_N
+    BC_REJ_NONE = 0, BC_REJ_NONFINITE, BC_REJ_RANGE, BC_REJ_SEQ, BC_REJ_STALE,
+    BC_REJ_UNCONFIGURED,     /* the controller's init failed (mode INIT): nothing runs */
+    BC_REJ_N
 } bc_reject_t;
 const char *bc_reject_str(int r);
 const char *bc_mode_str(int m);
@@ -303,7 +307,8 @@ typedef struct {
 } bc_ctrl_t;
 
 /* cfg must outlive ctrl (it may live in flash). Validates cfg first (bc_ctrl_cfg_validate,
- * the bad field in ctrl->cfg_field). Returns BC_OK, BC_ERR_ARG or BC_ERR_CONFIG. */
+ * the bad field in ctrl->cfg_field). Returns BC_OK, BC_ERR_ARG or BC_ERR_CONFIG; on
+ * BC_ERR_CONFIG ctrl is left in INIT with cfg NULL (see the modes above). */
 int bc_ctrl_init(bc_ctrl_t *ctrl, const bc_ctrl_cfg_t *cfg);
 /* Whole tick: estimator, MPC when due, ID-QP, safety. */
 void bc_ctrl_step(bc_ctrl_t *ctrl, const bc_input_t *in, bc_output_t *out);

@@ -424,11 +424,49 @@ static void test_drop_foot_fault(void) {
     BC_CHECK(o.mode == BC_MODE_FAULT && o.faults == BC_FAULT_SOLVER && torques_ok(&o));
 }
 
+/* INIT is a controller without a valid configuration: bc_ctrl_init refuses cfg and leaves
+ * cfg NULL, mode INIT; every step then outputs zero torque and rejects its input as
+ * BC_REJ_UNCONFIGURED (counted), whatever the memory held before; reset keeps INIT; a
+ * good init leaves INIT for STANDBY. */
+static void test_init_unconfigured(void) {
+    bc_input_t in;
+    bc_output_t o;
+    real_t q[3];
+    uint32_t k;
+    bc_ctrl_cfg_default(&cfg);
+    BC_CHECK(bc_model_stance(&cfg.model, BC_R(0.9), q) == BC_OK);
+    cfg.idqp.w_du = BC_R(0.0);
+    memset(&ctrl, 0xA5, sizeof ctrl);   /* whatever was there before */
+    BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_ERR_CONFIG);
+    BC_CHECK(ctrl.cfg == NULL && ctrl.isr.mode == BC_MODE_INIT);
+    BC_CHECK(ctrl.cfg_field == BC_CFG_IDQP_W_DU);
+    for (k = 0u; k < 4u; k++) {
+        memset(&o, 0x5A, sizeof o);
+        make_input(&in, k + 1u, q);
+        if (k == 0u) bc_ctrl_step(&ctrl, &in, &o);
+        else if (k == 1u) { bc_ctrl_fast_step(&ctrl, &in, &o); bc_ctrl_mpc_step(&ctrl); }
+        else if (k == 2u) bc_ctrl_no_input(&ctrl, 100000u, &o);
+        else { bc_ctrl_reset(&ctrl); bc_ctrl_step(&ctrl, &in, &o); }
+        BC_CHECK(o.mode == BC_MODE_INIT && o.reject == BC_REJ_UNCONFIGURED && o.faults == 0u);
+        BC_CHECK(o.tau[0] == BC_R(0.0) && o.tau[1] == BC_R(0.0) && o.tau[2] == BC_R(0.0));
+        BC_CHECK(o.mpc_solved == 0 && o.plan[0] == BC_R(0.0) && o.foot_scale == BC_R(0.0));
+        BC_CHECK(ctrl.isr.rejects[BC_REJ_UNCONFIGURED] == k + 1u && ctrl.isr.mode == BC_MODE_INIT);
+    }
+    BC_CHECK(strcmp(bc_reject_str(BC_REJ_UNCONFIGURED), "controller not configured") == 0);
+    BC_CHECK(strcmp(bc_mode_str(o.mode), "INIT") == 0);
+    cfg.idqp.w_du = BC_R(1e-4);
+    BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK && ctrl.cfg == &cfg);
+    BC_CHECK(ctrl.isr.mode == BC_MODE_STANDBY && ctrl.isr.rejects[BC_REJ_UNCONFIGURED] == 0u);
+    make_input(&in, 1u, q); in.enable = 0;
+    bc_ctrl_step(&ctrl, &in, &o);
+    BC_CHECK(o.mode == BC_MODE_STANDBY && o.reject == BC_REJ_NONE && torques_ok(&o));
+}
+
 const bc_test_case_t bc_tests_ctrl[] = {
     {"recovery_blend", test_recovery_blend}, {"recovery_squat", test_recovery_squat},
     {"recovery_rise", test_recovery_rise},
     {"mode_machine", test_mode_machine}, {"faults_config", test_faults_config},
     {"split_handoff", test_split_handoff}, {"cfg_validate", test_cfg_validate},
     {"closed_loop_caps", test_closed_loop_caps}, {"reject_streak", test_reject_streak},
-    {"drop_foot_fault", test_drop_foot_fault} };
+    {"drop_foot_fault", test_drop_foot_fault}, {"init_unconfigured", test_init_unconfigured} };
 const int bc_tests_ctrl_count = (int)(sizeof bc_tests_ctrl / sizeof bc_tests_ctrl[0]);

@@ -204,6 +204,11 @@ def test_bad_setting_names_its_field(prec: str, gain: str, value: float, field: 
     with pytest.raises(ValueError, match=f"setting '{field}' out of range"):
         c.set(gain, value)
     assert c.cfg_error() == field
+    # the refused configuration leaves the controller in INIT: zero torque, input rejected
+    o = c.unpack(c.step(1, 1000, core.stance(0.9, prec), np.zeros(3)))
+    assert o["mode"] == 0 and core.REJECTS[o["reject"]] == "unconfigured", o
+    assert np.all(o["tau"] == 0.0) and o["faults"] == 0, o
+    assert c.rejects()["unconfigured"] == 1
 
 
 def test_wraparound_is_not_a_fault() -> None:
