@@ -65,7 +65,7 @@ test-core-objs: $(BUILD)/obj/float/.done $(BUILD)/obj/double/.done setup
 	$(PY) tools/check_core_objects.py $(BUILD)/obj/float $(BUILD)/obj/double
 
 # Python suites run by test-py; the feature areas run their own suites from mk/*.mk.
-PY_TESTS := test_ci test_baselines test_plant test_scenario test_core_ref \
+PY_TESTS := test_ci test_mismatch test_baselines test_plant test_scenario test_core_ref \
             test_bad_input test_qemu_plugin test_physical_limit test_criteria test_packaging \
             test_binding
 test-py: setup core

@@ -138,6 +138,9 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
               if r["mpc"]["iterations"]["max"] is not None]
     it_mean = [r["mpc"]["iterations"]["mean"] for r in good
                if r["mpc"]["iterations"]["mean"] is not None]
+    foot = [int(r.get("run_index", -1)) for r in good
+            if r["foot_violations"]["tipped"] or r["foot_violations"]["slipped"]]
+    clean = [r for r in good if r.get("clean")]
     return {
         "runs": n,
         "successes": len(ok),
@@ -152,8 +155,11 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
         "max_abs_torque_nm": [_max([r["max_abs_torque_nm"][j] for r in good]) for j in range(3)],
         "joint_limit_runs": sum(1 for r in good if r.get("joint_limit_hits")),
         "branch_flip_runs": sum(1 for r in good if r.get("branch_flip")),
-        "foot_violation_runs": sum(1 for r in good if r["foot_violations"]["tipped"]
-                                   or r["foot_violations"]["slipped"]),
+        "foot_violation_runs": len(foot),
+        "foot_violation_seeds": foot,
+        "clean_runs": len(clean),
+        "clean_rate": (len(clean) / n) if n else None,
+        "criteria": sorted({r["criteria"]["set"] for r in good if "criteria" in r}),
         "fault_runs": sum(1 for r in good if r.get("faults")),
         "mpc": {"solves": total, "break_codes": codes,
                 "break_code_share": {c: v / total for c, v in codes.items()} if total else {},
@@ -183,6 +189,14 @@ def summary_table(name: str, agg: dict[str, Any], wall_s: float | None = None) -
         ("runs", f"{a['runs']}" + (f" in {wall_s:.1f} s" if wall_s is not None else "")),
         ("success rate", f"{rate} ({a['successes']}/{a['runs']})"),
         ("failing seeds", fs_s),
+        ("clean rate (no fall, foot, limit, fault, flip)",
+         "-" if a.get("clean_rate") is None else
+         f"{100 * a['clean_rate']:.1f} % ({a['clean_runs']}/{a['runs']})"),
+        ("foot-violation runs", f"{a['foot_violation_runs']}" + (
+            f" ({', '.join(map(str, a['foot_violation_seeds'][:20]))}"
+            f"{' ...' if len(a['foot_violation_seeds']) > 20 else ''})"
+            if a.get("foot_violation_seeds") else "")),
+        ("criteria", ", ".join(a.get("criteria") or ["-"])),
         ("worst final |x_c| / |h-h_ref| / |torso|",
          f"{_fmt(wf['x_c_m'], 1e3, 2)} mm / {_fmt(wf['h_m'], 1e3, 2)} mm / "
          f"{_fmt(wf['torso_rad'], 1, 4)} rad"),

@@ -67,16 +67,15 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->rec_dh_back = BC_R(0.3);
     c->rec_dh_fwd = BC_R(0.16);
     c->rec_rise_v = BC_R(0.1);
-    c->qd_lpf_hz = BC_R(50.0);
+    c->qd_lpf_hz = BC_R(100.0);
     c->est_w_omega = BC_R(4.0);      /* 0.5 s to settle the ALIP offset */
     c->est_w_gate = BC_R(1.5);       /* kg m^2/s: the MIT velocity LSB moves L by about 1 */
     c->est_w_max = BC_R(40.0);       /* 10 cm of COM at m g: lengths and a 0.05 rad slope */
     c->est_th_rate = BC_R(1.5);
     c->est_th_max = BC_R(0.15);
-    c->est_h_ki = BC_R(1000.0);      /* PI zero at 2.5 rad/s under kp_h = 400 */
-    c->est_h_max = BC_R(3.0);
-    c->est_k_rate = BC_R(4.0);
-    c->est_k_qd_max = BC_R(0.3);
+    c->est_k_rate = BC_R(10.0);
+    c->est_qd_still = BC_R(0.3);
+    c->est_cp_still = BC_R(0.02);
     c->est_k_min = BC_R(0.6);
     c->est_k_max = BC_R(1.6);
     c->mass_unc0 = BC_R(0.2);        /* loads off by up to 20 % before any estimate */
@@ -94,8 +93,7 @@ static real_t plan_cp_gain(const bc_mpc_prob_t *p) {
 
 static void est_reset(bc_ctrl_t *c) {
     bc_isr_state_t *e = &c->isr;
-    e->L_hat = e->w_hat = e->th_off = e->h_int = BC_R(0.0);
-    e->k_num = e->k_den = BC_R(0.0);
+    e->L_hat = e->w_hat = e->th_off = BC_R(0.0);
     e->k_load = BC_R(1.0);
     e->unc = c->cfg->mass_unc0;
     e->pz_hat = e->wz_hat = BC_R(0.0);
@@ -253,37 +251,40 @@ static real_t alip_x(const bc_ctrl_t *c) {
 
 /* One tick of the offset-free estimator (bc_ctrl_cfg_t est_*), after the kinematics.
  * Uses the torques commanded on the previous tick (c->isr.tau), the ones the joints
- * carried over the last period. Bounded: no loop longer than BC_NQ. */
+ * carried over the last period, and the ID-QP's ground force of that tick. Bounded: no
+ * loop at all. */
 static void offset_free(bc_ctrl_t *c, real_t dt) {
     const bc_ctrl_cfg_t *cfg = c->cfg;
     bc_isr_state_t *e = &c->isr;
     const real_t mt = bc_model_total_mass(&cfg->model), mg = mt * cfg->model.g;
-    real_t wo = cfg->est_w_omega, err, hh = BC_R(0.0);
-    int i, still = 1;
+    const real_t wo = cfg->est_w_omega, wz = cfg->est_z_omega;
+    real_t err, km = e->k_load * mt, g;
     if (!e->est_init || e->mode != BC_MODE_BALANCE) {
-        e->pz_hat = mt * e->kin.comd[1];
+        /* Not balancing: hold the estimates, start the observers from the measurement. */
+        e->L_hat = e->s[1];
+        e->pz_hat = km * e->kin.comd[1];
         e->wz_hat = BC_R(0.0);
         e->est_t = BC_R(0.0);
-    } else {
-        /* Vertical observer, both poles at -wz: the real ground force against the ID-QP's
-         * prediction of the last tick (k m z_dd = f_z - k m g + w_z, momentum k m z_d). */
-        real_t km = e->k_load * mt, wz = cfg->est_z_omega;
-        real_t ez = km * e->kin.comd[1] - e->pz_hat, g;
-        e->pz_hat += dt * (e->id.f[1] - km * cfg->model.g + e->wz_hat + BC_R(2.0) * wz * ez);
-        e->wz_hat = bc_clamp(e->wz_hat + dt * wz * wz * ez, -km * cfg->model.g, km * cfg->model.g);
-        /* The prior's share decays as the observer's error does, (1 + wz t) e^(-wz t);
-         * bounded: est_t stops growing once the share is negligible. */
-        if (e->est_t * wz < BC_R(20.0)) e->est_t += dt;
-        g = wz * e->est_t;
-        e->unc = cfg->mass_unc_min + (cfg->mass_unc0 - cfg->mass_unc_min)
-                 * (BC_R(1.0) + g) * bc_exp(-g);
-    }
-    if (!e->est_init || e->mode != BC_MODE_BALANCE) {
-        /* Not balancing: hold the estimates, keep the observer on L. */
-        e->L_hat = e->s[1];
         e->est_init = 1;
         return;
     }
+    /* Vertical observer, both poles at -wz: the real vertical dynamics against the
+     * ID-QP's ground force of the last tick, k m z_dd = f_z - k m g + w_z (momentum
+     * k m z_d). w_z < 0: the joints carry more weight than k m. */
+    err = km * e->kin.comd[1] - e->pz_hat;
+    e->pz_hat += dt * (e->id.f[1] - km * cfg->model.g + e->wz_hat + BC_R(2.0) * wz * err);
+    e->wz_hat = bc_clamp(e->wz_hat + dt * wz * wz * err, -km * cfg->model.g, km * cfg->model.g);
+    /* Load scale: integrate that force until the vertical dynamics agree. At rest the
+     * model's weight k m g is then what the joints carry, so the ID-QP's torques hold
+     * the real robot and the height task has no steady error. Clamped (no wind-up). */
+    e->k_load = bc_clamp(e->k_load - dt * cfg->est_k_rate * e->wz_hat / mg,
+                         cfg->est_k_min, cfg->est_k_max);
+    /* The prior's share of the load uncertainty decays as the observer's error does,
+     * (1 + wz t) e^(-wz t); est_t stops at 10 s, where the share is 0. */
+    if (e->est_t < BC_R(10.0)) e->est_t += dt;
+    g = wz * e->est_t;
+    e->unc = cfg->mass_unc_min + (cfg->mass_unc0 - cfg->mass_unc_min)
+             * (BC_R(1.0) + g) * bc_exp(-g);
     /* ALIP observer, both poles at -wo: L_hat' = m g x + u_a + w + 2 wo e, w' = wo^2 e,
      * u_a = -tau_ankle (the ALIP's input is about +y, the joint torque CCW). It runs in
      * recovery too (about the ankle the ALIP is exact for the real robot, so w is still
@@ -297,29 +298,17 @@ static void offset_free(bc_ctrl_t *c, real_t dt) {
         e->L_hat += dt * (mg * e->s[0] - e->tau[0] + e->w_hat + BC_R(2.0) * wo * err);
         e->w_hat = bc_clamp(e->w_hat + dt * wo * wo * err, -cfg->est_w_max, cfg->est_w_max);
     }
-    if (e->recover > BC_R(0.0)) return;  /* the integrators freeze in recovery */
-    /* Height: integral of the filtered reference's error (model height, m). */
-    e->h_int = bc_clamp(e->h_int + dt * cfg->est_h_ki * (e->hf[0] - e->kin.com[1]),
-                        -cfg->est_h_max, cfg->est_h_max);
-    for (i = 0; i < BC_NQ; i++) {
-        still &= bc_fabs(e->qd[i]) < cfg->est_k_qd_max;
-        hh += e->kin.h[i] * e->kin.h[i];
-    }
-    if (!still) return;
+    /* Torso: only in quiet standing (capture point within est_cp_still of the ankle,
+     * every |qd| < est_qd_still), where the commanded hip torque is the real torso's
+     * gravity torque. tau_2 > 0 holds a torso leaning forward; its gravity stiffness
+     * m_3 g l_3/2 (N m/rad) gives the angle. */
+    if (bc_fabs(e->cp) >= cfg->est_cp_still || bc_fabs(e->qd[0]) >= cfg->est_qd_still
+        || bc_fabs(e->qd[1]) >= cfg->est_qd_still || bc_fabs(e->qd[2]) >= cfg->est_qd_still)
+        return;
     {
-        /* Quasi-static: the commanded torques are the real gravity torques. */
-        real_t a = dt * cfg->est_k_rate, ht = BC_R(0.0);
-        /* Torso: a hip torque tau_2 > 0 holds a torso leaning forward; its gravity
-         * stiffness m_3 g l_3/2 (N m/rad) turns it into the angle to add. */
         real_t kth = cfg->model.mass[2] * cfg->model.g * BC_R(0.5) * cfg->model.len[2];
         e->th_off = bc_clamp(e->th_off + dt * cfg->est_th_rate * e->tau[2] / kth,
                              -cfg->est_th_max, cfg->est_th_max);
-        for (i = 0; i < BC_NQ; i++) ht += e->kin.h[i] * e->tau[i];
-        e->k_num += a * (ht - e->k_num);
-        e->k_den += a * (hh - e->k_den);
-        /* Until the fit has seen enough, k stays 1 and only the prior counts. */
-        if (e->k_den > BC_R(0.25) * hh && e->k_den > BC_R(1.0))
-            e->k_load = bc_clamp(e->k_num / e->k_den, cfg->est_k_min, cfg->est_k_max);
     }
 }
 
@@ -380,8 +369,10 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
         c->isr.hf[0] = c->isr.kin.com[1]; c->isr.hf[1] = c->isr.kin.comd[1]; c->isr.hf[2] = BC_R(0.0);
         c->isr.tf[0] = c->isr.kin.th[2]; c->isr.tf[1] = c->isr.kin.thd[2]; c->isr.tf[2] = BC_R(0.0);
     } else {
-        ref_filter(c->isr.hf, c->isr.h_ref - (c->isr.cp < BC_R(0.0) ? c->isr.recover * c->cfg->rec_dh_back
-                                                        : BC_R(0.0)),
+        /* Backward recovery squats by recover * rec_dh_back, down to h_ref_min: the height
+         * the input check accepts is the height the controller may ask for. */
+        real_t squat = c->isr.cp < BC_R(0.0) ? c->isr.recover * c->cfg->rec_dh_back : BC_R(0.0);
+        ref_filter(c->isr.hf, bc_max(c->isr.h_ref - squat, c->cfg->h_ref_min),
                    c->cfg->ref_omega, c->cfg->ref_acc_max, dt);
         ref_filter(c->isr.tf, c->isr.th_ref, c->cfg->ref_th_omega, c->cfg->ref_th_acc_max, dt);
         /* In recovery the torso yields: its reference is pulled to the measured one. */
@@ -491,7 +482,6 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
         ref.ua_ref = pl->v0[1];
         for (i = 0; i < BC_NQ; i++) ref.u_prev[i] = c->isr.tau[i];
         ref.recover = c->isr.recover;
-        ref.hdd_int = c->isr.h_int;
         ref.load_scale = c->isr.k_load;
         ref.foot_scale = foot_scale(c);
         BC_MARK(idqp_begin);
@@ -535,7 +525,7 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
     out->lc = c->isr.kin.lc;
     out->grf[0] = c->isr.id.f[0]; out->grf[1] = c->isr.id.f[1];
     out->est[0] = c->isr.w_hat; out->est[1] = c->isr.th_off;
-    out->est[2] = c->isr.h_int; out->est[3] = c->isr.k_load;
+    out->est[2] = c->isr.wz_hat; out->est[3] = c->isr.k_load;
     out->foot_scale = foot_scale(c);
     c->isr.tick_count++;
 }

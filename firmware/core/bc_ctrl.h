@@ -96,32 +96,33 @@ typedef struct {
      * relative to f_z, bc_idqp_cfg_t.ua_fz_rec). It fades as the COM stops, so the knee
      * is not left straight, which would block the bow. */
     real_t rec_dh_fwd, rec_rise_v;
-    real_t rec_dh_back;      /* backward recovery lowers the height reference this far (m) */
-    /* Offset-free estimation (docs/firmware.md "Model error"). All of it runs only in
-     * BALANCE with the recovery blend at 0 (capture point inside rec_cp_lo): frozen, not
-     * integrated, while the robot recovers, so a push cannot wind it up.
+    real_t rec_dh_back;      /* backward recovery lowers the height reference this far (m),
+                              * never below h_ref_min */
+    /* Offset-free estimation (docs/firmware.md "Model error"), in BALANCE only:
      *  - ALIP disturbance w (N m) in L_dot = m g x_c + u_a + w, by a Luenberger observer
      *    on the measured L with both poles at -est_w_omega (rad/s); the MPC then sees
      *    x_c + w/(m g): at rest it drives the commanded ankle torque, not the model's
-     *    x_c, to zero, and zero ankle torque is the real COM over the ankle.
+     *    x_c, to zero, and zero ankle torque is the real COM over the ankle. Runs in
+     *    recovery too; an innovation above est_w_gate is an impulse and restarts it.
+     *  - vertical observer (poles -est_z_omega): the real vertical dynamics against the
+     *    ID-QP's ground force; the load scale k integrates the force it finds missing
+     *    at est_k_rate (1/s), clamped to [est_k_min, est_k_max]; the ID-QP's dynamics
+     *    and ground force use k m, so the height task has no steady error.
      *  - torso offset (rad): integrates the commanded hip torque over the torso's
-     *    gravity stiffness at est_th_rate (1/s): zero hip torque is the real torso COM
-     *    over the hip, upright along gravity whatever the model or the ground slope.
-     *  - height-task integral (m/s^2) at est_h_ki (1/s^3): the nominal-model height
-     *    from the joint angles reaches h_ref without a steady error.
-     *  - load scale k (real gravity torques / the model's), a least-squares fit of the
-     *    commanded torques to the model's gravity torques while the joints are quasi
-     *    static (|qd| < est_k_qd_max), low-passed at est_k_rate (1/s). The ID-QP's
-     *    dynamics and ground force use k m. Its uncertainty starts at mass_unc0 (what
-     *    the controller is told to expect before any estimate) and decays towards
-     *    mass_unc_min with the fit's own time constant; the ID-QP's CoP and friction
-     *    margins are sized from it (bc_idqp_ref_t.foot_scale). */
+     *    gravity stiffness at est_th_rate (1/s), in quiet standing only (|cp| <
+     *    est_cp_still, |qd| < est_qd_still): zero hip torque is the real torso COM over the hip,
+     *    upright along gravity whatever the model or the ground slope.
+     *  - foot margins: the ID-QP's CoP and friction limits hold for a normal force as
+     *    low as its prediction times 1 - (prior load uncertainty, from mass_unc0 decaying
+     *    as the vertical observer converges) - (the force deficit that observer finds) -
+     *    fz_noise, and a motor torque as high as 1 + torque_unc. */
     real_t qd_lpf_hz;                /* joint-velocity low-pass cut-off (Hz), 0 = off */
     real_t est_w_omega, est_w_max;   /* rad/s; |w| clamp (N m) */
     real_t est_w_gate;               /* innovation taken as an impulse (kg m^2/s) */
     real_t est_th_rate, est_th_max;  /* 1/s; |offset| clamp (rad) */
-    real_t est_h_ki, est_h_max;      /* 1/s^3; |integral| clamp (m/s^2) */
-    real_t est_k_rate, est_k_qd_max; /* 1/s; rad/s */
+    real_t est_qd_still;             /* |qd| below which the robot stands still (rad/s) */
+    real_t est_cp_still;             /* and |capture point| below this (m) */
+    real_t est_k_rate;               /* load-scale adaptation rate (1/s) */
     real_t est_k_min, est_k_max;     /* clamp of the load scale */
     real_t mass_unc0, mass_unc_min;  /* relative load uncertainty: prior, floor */
     real_t est_z_omega;              /* vertical ground-force observer poles (rad/s) */
@@ -180,8 +181,8 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c);
     X(REC_LC_MAX_BACK, "rec_lc_max_back") X(REC_DH_FWD, "rec_dh_fwd") \
     X(REC_RISE_V, "rec_rise_v") X(REC_DH_BACK, "rec_dh_back") X(QD_LPF_HZ, "qd_lpf_hz") \
     X(EST_W_OMEGA, "est_w_omega") X(EST_W_MAX, "est_w_max") X(EST_W_GATE, "est_w_gate") \
-    X(EST_TH_RATE, "est_th_rate") X(EST_TH_MAX, "est_th_max") X(EST_H_KI, "est_h_ki") \
-    X(EST_H_MAX, "est_h_max") X(EST_K_RATE, "est_k_rate") X(EST_K_QD_MAX, "est_k_qd_max") \
+    X(EST_TH_RATE, "est_th_rate") X(EST_TH_MAX, "est_th_max") \
+    X(EST_QD_STILL, "est_qd_still") X(EST_CP_STILL, "est_cp_still") X(EST_K_RATE, "est_k_rate") \
     X(EST_K_MIN, "est_k_min") X(EST_K_MAX, "est_k_max") X(MASS_UNC0, "mass_unc0") \
     X(MASS_UNC_MIN, "mass_unc_min") X(EST_Z_OMEGA, "est_z_omega") X(FZ_NOISE, "fz_noise") \
     X(TORQUE_UNC, "torque_unc")
@@ -224,8 +225,8 @@ typedef struct {
     real_t com[2];           /* measured COM (x, z) (m) */
     real_t lc;               /* measured L_c (kg m^2/s) */
     real_t grf[2];           /* ground force predicted by the ID-QP (N) */
-    real_t est[4];           /* estimator: w (N m), torso offset (rad), height integral
-                              * (m/s^2), load scale */
+    real_t est[4];           /* estimator: w (N m), torso offset (rad), vertical force
+                              * error w_z (N), load scale */
     real_t foot_scale;       /* fraction of the controller's foot and friction in use */
 } bc_output_t;
 
@@ -266,8 +267,6 @@ typedef struct {
     real_t L_hat;                    /* observer's L (kg m^2/s) */
     real_t w_hat;                    /* ALIP moment disturbance (N m) */
     real_t th_off;                   /* torso reference offset (rad) */
-    real_t h_int;                    /* height-task integral (m/s^2) */
-    real_t k_num, k_den;             /* low-passed H.tau and H.H of the load fit (N^2 m^2) */
     real_t k_load;                   /* load scale, real / model */
     real_t unc;                      /* prior load uncertainty left (relative) */
     real_t pz_hat, wz_hat;           /* vertical observer: momentum (N s), f_z error (N) */

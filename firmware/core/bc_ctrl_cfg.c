@@ -131,10 +131,9 @@ int bc_ctrl_cfg_validate(const bc_ctrl_cfg_t *c, int *field) {
     BC_CFG_CHECK(pos(c->est_w_gate), EST_W_GATE);
     BC_CFG_CHECK(nonneg(c->est_th_rate) && c->est_th_rate * dt <= BC_R(0.5), EST_TH_RATE);
     BC_CFG_CHECK(nonneg(c->est_th_max), EST_TH_MAX);
-    BC_CFG_CHECK(nonneg(c->est_h_ki), EST_H_KI);
-    BC_CFG_CHECK(nonneg(c->est_h_max), EST_H_MAX);
     BC_CFG_CHECK(nonneg(c->est_k_rate) && c->est_k_rate * dt <= BC_R(1.0), EST_K_RATE);
-    BC_CFG_CHECK(pos(c->est_k_qd_max), EST_K_QD_MAX);
+    BC_CFG_CHECK(pos(c->est_qd_still), EST_QD_STILL);
+    BC_CFG_CHECK(pos(c->est_cp_still), EST_CP_STILL);
     BC_CFG_CHECK(pos(c->est_k_min), EST_K_MIN);   /* k m g divides (foot_scale) */
     BC_CFG_CHECK(c->est_k_max > c->est_k_min && bc_isfinite(c->est_k_max), EST_K_MAX);
     BC_CFG_CHECK(c->mass_unc0 >= BC_R(0.0) && c->mass_unc0 < BC_R(1.0), MASS_UNC0);

@@ -31,7 +31,6 @@ void bc_idqp_ref_default(bc_idqp_ref_t *r) {
     r->lc_ref = r->lc_rate = r->ua_ref = BC_R(0.0);
     for (i = 0; i < BC_NQ; i++) r->u_prev[i] = BC_R(0.0);
     r->recover = BC_R(0.0);
-    r->hdd_int = BC_R(0.0);
     r->load_scale = BC_R(1.0);
     r->foot_scale = BC_R(1.0);
 }
@@ -84,7 +83,7 @@ void bc_idqp_solve(const bc_idqp_cfg_t *cfg, const bc_model_t *model, const bc_k
     qp->n = BC_NQ;
     for (i = 0; i < BC_NQ * BC_NQ; i++) qp->G[i] = BC_R(0.0);
     for (i = 0; i < BC_NQ; i++) qp->g[i] = BC_R(0.0);
-    add_task(qp, k->jc[1], k->jcdqd[1] - (ref->hdd_ref + ref->hdd_int + cfg->kp_h * (ref->h_ref - k->com[1])
+    add_task(qp, k->jc[1], k->jcdqd[1] - (ref->hdd_ref + cfg->kp_h * (ref->h_ref - k->com[1])
              + cfg->kd_h * (ref->hd_ref - k->comd[1])), cfg->w_h);
     add_task(qp, ones, -(ref->thdd_ref + cfg->kp_t * (ref->th_ref - k->th[2])
              + cfg->kd_t * (ref->thd_ref - k->thd[2])), w_t);

@@ -48,7 +48,6 @@ typedef struct {
     real_t ua_ref;          /* planned ankle torque about +y (N m) */
     real_t u_prev[BC_NQ];   /* torques of the previous tick (N m) */
     real_t recover;         /* 0 nominal weights .. 1 recovery weights */
-    real_t hdd_int;         /* height-task integral added to the z_dd target (m/s^2) */
     real_t load_scale;      /* real / model gravity load: D, H and f use k m (1 = model) */
     real_t foot_scale;      /* (0, 1]: d_foot and mu in use, from the load uncertainty */
 } bc_idqp_ref_t;

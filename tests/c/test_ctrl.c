@@ -295,10 +295,8 @@ static void test_cfg_validate(void) {
     BC_BAD_CFG(cfg.est_w_gate = BC_R(0.0), EST_W_GATE, "est_w_gate");
     BC_BAD_CFG(cfg.est_th_rate = BC_R(-1.0), EST_TH_RATE, "est_th_rate");
     BC_BAD_CFG(cfg.est_th_max = nan, EST_TH_MAX, "est_th_max");
-    BC_BAD_CFG(cfg.est_h_ki = BC_R(-1.0), EST_H_KI, "est_h_ki");
-    BC_BAD_CFG(cfg.est_h_max = BC_R(-1.0), EST_H_MAX, "est_h_max");
     BC_BAD_CFG(cfg.est_k_rate = BC_R(2000.0), EST_K_RATE, "est_k_rate");   /* a = dt k > 1 */
-    BC_BAD_CFG(cfg.est_k_qd_max = BC_R(0.0), EST_K_QD_MAX, "est_k_qd_max");
+    BC_BAD_CFG(cfg.est_qd_still = BC_R(0.0), EST_QD_STILL, "est_qd_still");
     BC_BAD_CFG(cfg.est_k_min = BC_R(0.0), EST_K_MIN, "est_k_min");
     BC_BAD_CFG(cfg.est_k_max = cfg.est_k_min, EST_K_MAX, "est_k_max");
     BC_BAD_CFG(cfg.mass_unc0 = BC_R(1.0), MASS_UNC0, "mass_unc0");
@@ -462,11 +460,39 @@ static void test_init_unconfigured(void) {
     BC_CHECK(o.mode == BC_MODE_STANDBY && o.reject == BC_REJ_NONE && torques_ok(&o));
 }
 
+/* The squat respects the input check's height limit: from h_ref = h_ref_min + 0.05 m a
+ * held backward recovery (target h_ref - rec_dh_back, 0.25 m below h_ref_min) brings the
+ * filtered height reference down to h_ref_min and no further. */
+static void test_squat_h_ref_min(void) {
+    bc_input_t in;
+    bc_output_t o;
+    real_t q[3], lo = BC_R(10.0);
+    uint32_t s;
+    int balance = 1;
+    bc_ctrl_cfg_default(&cfg);
+    cfg.est_w_max = BC_R(0.0);   /* no disturbance estimate: the held cp stays put */
+    BC_CHECK(cfg.rec_dh_back > BC_R(0.1));
+    BC_CHECK(bc_model_stance(&cfg.model, BC_R(0.9), q) == BC_OK);
+    q[0] += BC_R(0.13);   /* COM behind the ankle: backward recovery, held */
+    BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
+    for (s = 1u; s <= 1500u; s++) {
+        make_input(&in, s, q);
+        in.h_ref = cfg.h_ref_min + BC_R(0.05);
+        bc_ctrl_step(&ctrl, &in, &o);
+        balance &= o.mode == BC_MODE_BALANCE;
+        if (ctrl.isr.hf[0] < lo) lo = ctrl.isr.hf[0];
+    }
+    BC_CHECK(balance && ctrl.isr.recover == BC_R(1.0) && ctrl.isr.cp < BC_R(0.0));
+    BC_CHECK(lo >= cfg.h_ref_min - BC_R(1e-4));              /* never below the limit */
+    BC_CHECK(ctrl.isr.hf[0] < cfg.h_ref_min + BC_R(0.005));  /* and it got there */
+}
+
 const bc_test_case_t bc_tests_ctrl[] = {
     {"recovery_blend", test_recovery_blend}, {"recovery_squat", test_recovery_squat},
     {"recovery_rise", test_recovery_rise},
     {"mode_machine", test_mode_machine}, {"faults_config", test_faults_config},
     {"split_handoff", test_split_handoff}, {"cfg_validate", test_cfg_validate},
     {"closed_loop_caps", test_closed_loop_caps}, {"reject_streak", test_reject_streak},
-    {"drop_foot_fault", test_drop_foot_fault}, {"init_unconfigured", test_init_unconfigured} };
+    {"drop_foot_fault", test_drop_foot_fault}, {"init_unconfigured", test_init_unconfigured},
+    {"squat_h_ref_min", test_squat_h_ref_min} };
 const int bc_tests_ctrl_count = (int)(sizeof bc_tests_ctrl / sizeof bc_tests_ctrl[0]);
