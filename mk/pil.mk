@@ -52,6 +52,9 @@ test-preempt: $(PREEMPT_OUT)/float/preempt_mpc $(PREEMPT_OUT)/double/preempt_mpc
 TEST_TARGETS += test-preempt
 
 # ---- make pil: three runs on the board, in lock-step (about 2 min here) ----
+# The summary fails on a lock-step fault or a miss on the board's clock; then
+# tools/wcet/wcet.py --check-pil holds every run to the split form's budgets in cycles
+# (budgets/wcet_budgets.json "pil", SPEC 10), misses by the cycle model at 168 MHz included.
 PIL_OUT := $(BUILD)/pil
 pil_run = $(PY) -m sim_bridge run $1 --transport pil --out $(PIL_OUT)/$2 $3 | tail -n 1 \
   >$(PIL_OUT)/$2.json
@@ -76,6 +79,7 @@ pil: setup core pil-image $(PIL_OUT)/hvt_compressed.toml $(PIL_OUT)/push10.toml
 	$(call pil_run,$(PIL_OUT)/push10.toml,push)
 	$(PY) -m sim_bridge.pil summary $(PIL_OUT)/rist $(PIL_OUT)/hvt $(PIL_OUT)/push \
 	  >$(PIL_OUT)/run.json
+	$(PY) tools/wcet/wcet.py --check-pil $(PIL_OUT)/run.json --budgets $(WCET_BUDGETS)
 
 # tests/py/test_pil.py: about 30 s here (1.5 s RIST on the board and its host emulation,
 # two 0.3 s runs for determinism).

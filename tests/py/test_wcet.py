@@ -124,3 +124,30 @@ def test_cycles_beside_instructions(report: dict) -> None:
     assert t["static_bound_cycles"] >= t["tick_max_cycles"]
     assert t["cycle_model"]["refill"] == 3
     assert "tick_max_cycles" not in report["targets"]["m7-f64"]
+
+
+def _pil_run(isr_max: float, task_max: float, misses: int, over_tick: int) -> dict:
+    return {"pil": {"deadline_misses": misses, "cycles": {
+        "isr": {"cycles": {"max": isr_max}}, "task": {"cycles": {"max": task_max}},
+        "task_steps_over_tick_at_cpu_hz": over_tick}}}
+
+
+def test_check_pil_budgets() -> None:
+    """make pil holds each run to the split form's budgets (SPEC 10: interrupt <= 25 % of
+    the 1 ms tick at 168 MHz, MPC task <= 5 ms, no deadline miss, on the board's clock nor
+    by the cycle model). Before, nothing read them: RIST run 0 passed make pil with 9035 of
+    9999 MPC steps past the 168 MHz tick by the model."""
+    import wcet
+    budgets = json.loads((ROOT / "budgets" / "wcet_budgets.json").read_text())
+    lim = budgets["pil"]
+    assert lim == {"isr_max_cycles": 42000, "task_max_cycles": 840000, "deadline_misses": 0}
+    good = {"runs": {"rist": _pil_run(17459, 69907, 0, 0), "push": _pil_run(22604, 66297, 0, 0)}}
+    assert wcet.check_pil(good, budgets) == []
+    for run, what in ((_pil_run(42001, 1e5, 0, 0), "isr_max_cycles"),
+                      (_pil_run(2e4, 840001, 0, 0), "task_max_cycles"),
+                      (_pil_run(2e4, 1e5, 1, 0), "deadline_misses ="),
+                      (_pil_run(2e4, 192255, 0, 9035), "deadline_misses_at_cpu_hz")):
+        broken = wcet.check_pil({"runs": {"rist": run}}, budgets)
+        assert len(broken) == 1 and what in broken[0], broken
+    assert wcet.check_pil({"runs": {}}, budgets) == ["pil: no runs"]
+    assert wcet.check_pil({"runs": {"rist": {"pil": {}}}}, budgets)  # no cycles: broken

@@ -32,7 +32,8 @@ reports:
 
 Budgets come from budgets/wcet_budgets.json ("<field>": limit, checked as value <= limit).
 Writes report.json and prints a table; exits 1 when a budget is broken (unless --no-enforce).
---check re-reads a written report against the budgets.
+--check re-reads a written report against the budgets; --check-pil checks `make pil`'s
+run.json against the split form's budgets ("pil").
 """
 
 from __future__ import annotations
@@ -478,6 +479,31 @@ def _where(w: dict | None) -> str:
     return s + (f" iteration {w['iteration']}" if "iteration" in w else "")
 
 
+def check_pil(summary: dict, budgets: dict) -> list[str]:
+    """SPEC 10's split-form budgets (budgets "pil") against `make pil`'s run.json, run by
+    run: the interrupt's and the MPC task's worst cycles, and deadline misses both on the
+    board's own clock (8 ns an instruction) and by the cycle model at the chip's clock
+    (task_steps_over_tick_at_cpu_hz: MPC steps that with an interrupt end after the next
+    tick). The board's clock runs about 1.4x faster than the model's 168 MHz, so it can show
+    no miss where the chip would have many."""
+    lim = budgets.get("pil", {})
+    broken = []
+    for name, r in summary.get("runs", {}).items():
+        p = r.get("pil") or {}
+        c = p.get("cycles") or {}
+        vals = {"isr_max_cycles": ((c.get("isr") or {}).get("cycles") or {}).get("max"),
+                "task_max_cycles": ((c.get("task") or {}).get("cycles") or {}).get("max"),
+                "deadline_misses": p.get("deadline_misses"),
+                "deadline_misses_at_cpu_hz": c.get("task_steps_over_tick_at_cpu_hz")}
+        for key, v in vals.items():
+            limit = lim.get("deadline_misses" if key.startswith("deadline") else key)
+            if limit is not None and (v is None or v > limit):
+                broken.append(f"pil {name}: {key} = {v} > budget {limit}")
+    if not summary.get("runs"):
+        broken.append("pil: no runs")
+    return broken
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--corpus", type=Path, help="directory with corpus.json")
@@ -488,11 +514,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path)
     ap.add_argument("--timeout", type=float, default=1800.0)
     ap.add_argument("--check", type=Path, help="re-check an existing report")
+    ap.add_argument("--check-pil", type=Path,
+                    help="check make pil's run.json against the budgets' \"pil\" entry")
     ap.add_argument("--quiet", action="store_true", help="no table")
     ap.add_argument("--no-enforce", action="store_true",
                     help="exit 0 even when a budget is broken (the report still says so)")
     args = ap.parse_args(argv)
     budgets = json.loads(args.budgets.read_text())
+    if args.check_pil:
+        broken = check_pil(json.loads(args.check_pil.read_text()), budgets)
+        for b in broken:
+            print(f"pil: BUDGET BROKEN: {b}")
+        print(f"pil: {'PASS' if not broken else 'FAIL'} (budgets {budgets.get('pil')})")
+        return 1 if broken else 0
     if args.check:
         report = json.loads(args.check.read_text())
     else:
