@@ -41,7 +41,7 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->mpc_iters_tick = 2;  /* real-time iteration; WCET = 2 x one iteration + rest */
     c->q_abs_max = BC_R(12.5);     /* the MIT position range */
     c->qd_abs_max = BC_R(65.0);    /* the MIT velocity range */
-    c->h_ref_min = BC_R(0.7);
+    c->h_ref_min = BC_R(0.6);       /* the deep squat of backward recovery reaches 0.9 - 0.3 m */
     c->h_ref_max = BC_R(1.05);
     c->th_ref_tol = BC_R(0.5);
     c->watchdog_us = 20000u;
@@ -81,8 +81,8 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->mass_unc0 = BC_R(0.2);        /* loads off by up to 20 % before any estimate */
     c->mass_unc_min = BC_R(0.0);
     c->est_z_omega = BC_R(60.0);     /* the prior's share is 10 % after 85 ms */
-    c->fz_noise = BC_R(0.01);
-    c->torque_unc = BC_R(0.02);
+    c->fz_noise = BC_R(0.0);        /* d_foot and mu keep 2 % for the bench measurement */
+    c->torque_unc = BC_R(0.0);
 }
 
 /* 1/(m z omega) of the problem (1/(kg m/s)): L / (m z omega) is the capture point's
