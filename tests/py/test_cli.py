@@ -82,7 +82,7 @@ BAD = {
     "out_of_range": ('kind = "rist"\nduration_s = 2.0\n[controller]\nhorizon = 99\n',
                           "horizon"),
     "below_firmware_height": ('kind = "hvt"\nduration_s = 3.0\n[reference]\n'
-                              'height = [[0.0, 0.9], [1.0, 0.6]]\n', "h_ref_min"),
+                              'height = [[0.0, 0.9], [1.0, 0.55]]\n', "h_ref_min"),
 }
 
 
