@@ -81,8 +81,10 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->mass_unc0 = BC_R(0.2);        /* loads off by up to 20 % before any estimate */
     c->mass_unc_min = BC_R(0.0);
     c->est_z_omega = BC_R(60.0);     /* the prior's share is 10 % after 85 ms */
-    c->fz_noise = BC_R(0.0);        /* d_foot and mu keep 2 % for the bench measurement */
-    c->torque_unc = BC_R(0.0);
+    c->fz_noise = BC_R(0.01);        /* both scaled by the evidence of model error */
+    c->torque_unc = BC_R(0.02);
+    c->est_ev_k = BC_R(0.1);
+    c->est_ev_x = BC_R(0.02);
 }
 
 /* 1/(m z omega) of the problem (1/(kg m/s)): L / (m z omega) is the capture point's
@@ -185,7 +187,17 @@ static real_t foot_scale(const bc_ctrl_t *c) {
     const bc_ctrl_cfg_t *cfg = c->cfg;
     real_t mg = bc_model_total_mass(&cfg->model) * cfg->model.g * c->isr.k_load;
     real_t lack = c->isr.wz_hat < BC_R(0.0) ? -c->isr.wz_hat / mg : BC_R(0.0);
-    real_t f = (BC_R(1.0) - c->isr.unc - lack - cfg->fz_noise) / (BC_R(1.0) + cfg->torque_unc);
+    /* Evidence that the robot is not the model, 0..1: a load scale est_ev_k off 1 or a
+     * COM error est_ev_x (m) found by the ALIP observer counts fully. The force-noise
+     * and torque-constant allowances scale with it, so the model's own robot keeps the
+     * whole foot and a robot that is seen to differ keeps a margin for what it may
+     * differ in that no observer sees (its motors' torque constants). */
+    real_t ev = bc_fabs(c->isr.k_load - BC_R(1.0)) / cfg->est_ev_k
+              + bc_fabs(c->isr.w_hat) / (bc_model_total_mass(&cfg->model) * cfg->model.g
+                                          * cfg->est_ev_x);
+    real_t f;
+    ev = bc_clamp(ev, BC_R(0.0), BC_R(1.0));
+    f = (BC_R(1.0) - c->isr.unc - lack - ev * cfg->fz_noise) / (BC_R(1.0) + ev * cfg->torque_unc);
     return bc_clamp(f, BC_R(0.05), BC_R(1.0));
 }
 

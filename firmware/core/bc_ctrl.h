@@ -126,6 +126,8 @@ typedef struct {
     real_t est_k_min, est_k_max;     /* clamp of the load scale */
     real_t mass_unc0, mass_unc_min;  /* relative load uncertainty: prior, floor */
     real_t est_z_omega;              /* vertical ground-force observer poles (rad/s) */
+    real_t est_ev_k, est_ev_x;       /* load-scale error, COM error (m) that are full
+                                      * evidence of model error (foot margins) */
     real_t fz_noise;                 /* relative noise of the observed ground force */
     real_t torque_unc;               /* relative motor torque-constant uncertainty */
 } bc_ctrl_cfg_t;
@@ -185,6 +187,7 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c);
     X(EST_QD_STILL, "est_qd_still") X(EST_CP_STILL, "est_cp_still") X(EST_K_RATE, "est_k_rate") \
     X(EST_K_MIN, "est_k_min") X(EST_K_MAX, "est_k_max") X(MASS_UNC0, "mass_unc0") \
     X(MASS_UNC_MIN, "mass_unc_min") X(EST_Z_OMEGA, "est_z_omega") X(FZ_NOISE, "fz_noise") \
+    X(EST_EV_K, "est_ev_k") X(EST_EV_X, "est_ev_x") \
     X(TORQUE_UNC, "torque_unc")
 #define BC_CFG_ENUM_(id, name) BC_CFG_##id,
 typedef enum { BC_CFG_FIELDS(BC_CFG_ENUM_) BC_CFG_N } bc_cfg_field_t;

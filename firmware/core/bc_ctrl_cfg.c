@@ -140,6 +140,8 @@ int bc_ctrl_cfg_validate(const bc_ctrl_cfg_t *c, int *field) {
     BC_CFG_CHECK(in_range(c->mass_unc_min, BC_R(0.0), c->mass_unc0), MASS_UNC_MIN);
     BC_CFG_CHECK(pos(c->est_z_omega) && c->est_z_omega * dt <= BC_R(0.5), EST_Z_OMEGA);
     BC_CFG_CHECK(c->fz_noise >= BC_R(0.0) && c->fz_noise < BC_R(1.0), FZ_NOISE);
+    BC_CFG_CHECK(pos(c->est_ev_k), EST_EV_K);     /* both divide (foot_scale) */
+    BC_CFG_CHECK(pos(c->est_ev_x), EST_EV_X);
     BC_CFG_CHECK(c->torque_unc >= BC_R(0.0) && c->torque_unc < BC_R(1.0), TORQUE_UNC);
     return BC_OK;
 }

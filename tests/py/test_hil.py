@@ -453,7 +453,10 @@ def can_run():
 def test_can_lockstep_tracks_inproc(can_run, tmp_path):
     """Compressed HVT (HVT_COMPRESSED, 5.5 s) in lock-step over vcan0 with MIT quantisation
     both ways: every step answered, and the trajectory within 5 mrad of the in-process
-    one."""
+    one with the same sensor quantisation (the plant's "mit" encoder: the reply frame's
+    16/12-bit position and velocity), so what is left is the CAN path and the 12-bit
+    torque command. Against an unquantised in-process run the controller's estimators
+    (they integrate what they sense) drift 11 mrad apart over the 5.5 s."""
     p, scn, out = can_run
     assert _marker(p, "HIL_RC") == 0, _report(p)
     res = _marker(p, "HIL")
@@ -461,7 +464,9 @@ def test_can_lockstep_tracks_inproc(can_run, tmp_path):
     assert hil["lockstep_timeouts"] == 0 and res["ticks"] == 5500, hil
     assert hil["motor_mode_at_end"] == [False, False, False], hil   # exit frames on SIGTERM
     assert not any(hil["firmware"]["rejected"].values()), hil["firmware"]
-    _inproc(scn, tmp_path / "inproc")
+    mit = tmp_path / "hvt_mit.toml"
+    mit.write_text(Path(scn).read_text() + '[plant]\nencoder = "mit"\n')
+    _inproc(mit, tmp_path / "inproc")
     a = np.load(tmp_path / "inproc" / "run.npz")
     b = np.load(out / "run.npz")
     err = np.abs(a["q"] - b["q"]).max()
