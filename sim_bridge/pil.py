@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from .hil.can_transport import DBC, ID_REF, ID_STATUS, CanTransport
+from .hil.can_transport import CanTransport
 from .hil.clock import percentiles
 from .hil.options import HilOptions
 from .hil.proc import die_with_parent
@@ -164,8 +164,6 @@ class PilTransport(CanTransport):
     transport_name = "pil"
 
     def __init__(self, settings: ControllerSettings, opts: PilOptions | None = None):
-        import can
-        import cantools
         self.pil = opts or PilOptions()
         for name in ("solver", "horizon", "mpc_period_ticks"):
             if getattr(settings, name) != getattr(IMAGE_SETTINGS, name):
@@ -176,12 +174,7 @@ class PilTransport(CanTransport):
         if not Path(self.pil.elf).exists():
             raise PilUnavailable(f"{self.pil.elf} is missing: run `make pil-image`")
         # As CanTransport.__init__, with the bus opened per run (_start_fw).
-        self.can = can
-        self.db = cantools.database.load_file(str(DBC))
-        self.m_cmd = {m: self.db.get_message_by_frame_id(m) for m in (1, 2, 3)}
-        self.m_reply = {m: self.db.get_message_by_frame_id(0x10 + m) for m in (1, 2, 3)}
-        self.m_ref = self.db.get_message_by_frame_id(ID_REF)
-        self.m_status = self.db.get_message_by_frame_id(ID_STATUS)
+        self._load_messages()
         self._host_init(settings, HilOptions(mode="lockstep", timeout_ms=self.pil.timeout_ms,
                                              start_timeout_s=self.pil.start_timeout_s))
         self.bus: Any = _NoBus()

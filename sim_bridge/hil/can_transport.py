@@ -94,7 +94,8 @@ def special_kind(data: bytes) -> str | None:
 class CanTransport(FirmwareHost):
     transport_name = "can"
 
-    def __init__(self, settings: ControllerSettings, opts: HilOptions):
+    def _load_messages(self) -> None:
+        """python-can and the DBC's frames (commands, replies, reference, status)."""
         import can
         import cantools
         self.can = can
@@ -103,6 +104,10 @@ class CanTransport(FirmwareHost):
         self.m_reply = {m: self.db.get_message_by_frame_id(0x10 + m) for m in (1, 2, 3)}
         self.m_ref = self.db.get_message_by_frame_id(ID_REF)
         self.m_status = self.db.get_message_by_frame_id(ID_STATUS)
+
+    def __init__(self, settings: ControllerSettings, opts: HilOptions):
+        import can
+        self._load_messages()
         self._host_init(settings, opts)
         self.bus = can.Bus(interface="socketcan", channel=opts.can_if)
         # candump -l format through python-can (its " R"/" T" direction suffix is read by
