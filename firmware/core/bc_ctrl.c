@@ -470,6 +470,7 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
     const bc_ctrl_cfg_t *cfg = c->cfg;
     const bc_plan_t *pl = &c->xfer.plans[c->xfer.plan_idx];
     real_t tau[BC_NQ];
+    const real_t fs = foot_scale(c);  /* once a tick: the ID-QP's and the output's */
     int i;
     out->mpc_solved = pl->seq != plan_seq_before;
     out->mpc_code = pl->code;
@@ -495,7 +496,7 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
         for (i = 0; i < BC_NQ; i++) ref.u_prev[i] = c->isr.tau[i];
         ref.recover = c->isr.recover;
         ref.load_scale = c->isr.k_load;
-        ref.foot_scale = foot_scale(c);
+        ref.foot_scale = fs;
         BC_MARK(idqp_begin);
         bc_idqp_solve(&cfg->idqp, &cfg->model, &c->isr.kin, c->isr.q, c->isr.qd, &ref, &c->isr.qp, &c->isr.id);
         BC_MARK(idqp_end);
@@ -538,7 +539,7 @@ static void control(bc_ctrl_t *c, int fresh, uint32_t plan_seq_before, bc_output
     out->grf[0] = c->isr.id.f[0]; out->grf[1] = c->isr.id.f[1];
     out->est[0] = c->isr.w_hat; out->est[1] = c->isr.th_off;
     out->est[2] = c->isr.wz_hat; out->est[3] = c->isr.k_load;
-    out->foot_scale = foot_scale(c);
+    out->foot_scale = fs;
     c->isr.tick_count++;
 }
 
