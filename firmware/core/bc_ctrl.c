@@ -59,6 +59,7 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->ref_acc_max = BC_R(2.0);
     c->ref_th_acc_max = BC_R(10.0);
     c->mpc_z_tol = BC_R(0.002);
+    c->mpc_k_tol = BC_R(0.02);      /* k moves the ankle bound in 2 % steps: warm starts */
     c->rec_cp_lo = BC_R(0.06);
     c->rec_cp_hi = BC_R(0.09);
     c->rec_release_s = BC_R(0.5);
@@ -69,7 +70,15 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->rec_rise_v = BC_R(0.1);
     c->qd_lpf_hz = BC_R(100.0);
     c->est_w_omega = BC_R(4.0);      /* 0.5 s to settle the ALIP offset */
-    c->est_w_gate = BC_R(1.5);       /* kg m^2/s: the MIT velocity LSB moves L by about 1 */
+    /* kg m^2/s. Above the innovation a step of est_w_max leaves on its way in, est_w_max
+     * / (e est_w_omega) = 3.7: at 1.5 a COM error over 37 mm never converged, each
+     * innovation restarting the observer as if it were a push (a 10 N s push moves L
+     * by about 12). The MIT velocity LSB moves L by about 1. */
+    c->est_w_gate = BC_R(4.5);
+    /* In recovery the model's L is off by its kinematic errors times large joint speeds,
+     * which the observer would take for w: the tight gate restarts it instead (mismatch
+     * tuning runs 100, 123 and 127 fell with 4.5 throughout). */
+    c->est_w_gate_rec = BC_R(1.5);
     c->est_w_max = BC_R(40.0);       /* 10 cm of COM at m g: lengths and a 0.05 rad slope */
     c->est_th_rate = BC_R(1.5);
     c->est_th_max = BC_R(0.15);
@@ -79,7 +88,14 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->est_k_min = BC_R(0.6);
     c->est_k_max = BC_R(1.6);
     c->mass_unc0 = BC_R(0.1);        /* load prior: 0.2 cost RIST seed-1 run 68 */
-    c->mass_unc_min = BC_R(0.0);
+    /* The floor: the normal force the load scale cannot see. k matches the joints' torque
+     * load, and masses and lengths trade against each other in it: measured on tuning
+     * draws (+-20 % mass, +-10 % length) the real f_z is 0.88..1.07 of k m g at rest. */
+    c->mass_unc_min = BC_R(0.03);
+    /* The prior's share decays as fast as evidence of a wrong model can arrive; at the
+     * vertical observer's 60 rad/s it was gone before the first tenth of a second in
+     * which a lighter robot's f_z falls below the ID-QP's (tuning runs tipped at 40 ms). */
+    c->mass_unc_omega = BC_R(15.0);
     c->est_z_omega = BC_R(60.0);     /* the prior's share is 10 % after 85 ms */
     c->fz_noise = BC_R(0.01);        /* both scaled by the evidence of model error */
     c->torque_unc = BC_R(0.02);
@@ -134,6 +150,7 @@ int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
         return BC_ERR_CONFIG;
     }
     c->task.prob_h = c->isr.h_ref;
+    c->task.prob_k = BC_R(1.0);
     c->task.lc_nom = c->task.prob.vmax[0];
     c->task.ws.valid = 0;
     /* Applied-input ring: one MPC window of solves, for the Delta-v cost. */
@@ -186,7 +203,7 @@ void bc_ctrl_reset(bc_ctrl_t *c) {
 static real_t foot_scale(const bc_ctrl_t *c) {
     const bc_ctrl_cfg_t *cfg = c->cfg;
     real_t mg = bc_model_total_mass(&cfg->model) * cfg->model.g * c->isr.k_load;
-    real_t lack = c->isr.wz_hat < BC_R(0.0) ? -c->isr.wz_hat / mg : BC_R(0.0);
+    real_t lack = bc_fabs(c->isr.wz_hat) / mg;
     /* Evidence that the robot is not the model, 0..1: a load scale est_ev_k off 1 or a
      * COM error est_ev_x (m) found by the ALIP observer counts fully. The force-noise
      * and torque-constant allowances scale with it, so the model's own robot keeps the
@@ -291,20 +308,21 @@ static void offset_free(bc_ctrl_t *c, real_t dt) {
      * the real robot and the height task has no steady error. Clamped (no wind-up). */
     e->k_load = bc_clamp(e->k_load - dt * cfg->est_k_rate * e->wz_hat / mg,
                          cfg->est_k_min, cfg->est_k_max);
-    /* The prior's share of the load uncertainty decays as the observer's error does,
-     * (1 + wz t) e^(-wz t); est_t stops at 10 s, where the share is 0. */
+    /* The prior's share of the load uncertainty decays as (1 + w t) e^(-w t), w =
+     * mass_unc_omega, down to the floor; est_t stops at 10 s, where the share is gone. */
     if (e->est_t < BC_R(10.0)) e->est_t += dt;
-    g = wz * e->est_t;
+    g = cfg->mass_unc_omega * e->est_t;
     e->unc = cfg->mass_unc_min + (cfg->mass_unc0 - cfg->mass_unc_min)
              * (BC_R(1.0) + g) * bc_exp(-g);
     /* ALIP observer, both poles at -wo: L_hat' = m g x + u_a + w + 2 wo e, w' = wo^2 e,
      * u_a = -tau_ankle (the ALIP's input is about +y, the joint torque CCW). It runs in
      * recovery too (about the ankle the ALIP is exact for the real robot, so w is still
-     * the model's error), except on an innovation above est_w_gate: a jump of L that
-     * no moment of the model's size explains is an impulse (a push), and the observer
-     * restarts from the measured L instead of winding w up on it. */
+     * the model's error), except on an innovation above est_w_gate (blended to
+     * est_w_gate_rec by the recovery): a jump of L that no moment of the model's size
+     * explains is an impulse (a push), and the observer restarts from the measured L
+     * instead of winding w up on it. */
     err = e->s[1] - e->L_hat;
-    if (bc_fabs(err) > cfg->est_w_gate) {
+    if (bc_fabs(err) > cfg->est_w_gate + e->recover * (cfg->est_w_gate_rec - cfg->est_w_gate)) {
         e->L_hat = e->s[1];
     } else {
         e->L_hat += dt * (mg * e->s[0] - e->tau[0] + e->w_hat + BC_R(2.0) * wo * err);
@@ -400,6 +418,7 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
     c->xfer.snap.h_ref = c->isr.hf[0];
     c->xfer.snap.recover = c->isr.recover;
     c->xfer.snap.cp = c->isr.cp;
+    c->xfer.snap.k_load = c->isr.k_load;
     c->xfer.snap.valid = 1;
     BC_BARRIER();
     c->xfer.snap_seq = seq + 2u;
@@ -430,6 +449,15 @@ void bc_ctrl_mpc_step(bc_ctrl_t *c) {
                          &c->task.prob) == BC_OK)
             c->task.prob_h = snap.h_ref;
         c->task.lc_nom = c->task.prob.vmax[0];
+        c->task.prob_k = BC_R(1.0);
+    }
+    if (bc_fabs(snap.k_load - c->task.prob_k) > cfg->mpc_k_tol) {
+        /* The ankle torque the foot holds at rest is k m g d_max, with the load the
+         * vertical observer found: a heavier robot holds more than the model (a 0.07 m
+         * real COM offset on a +25 % robot needed more than m g d_max to hold). */
+        c->task.prob.vmax[1] = snap.k_load * bc_model_total_mass(&cfg->model) * cfg->model.g
+                               * cfg->mpc.d_max;
+        c->task.prob_k = snap.k_load;
     }
     /* Recovery widens the L_c bound (the ID-QP then realises L_c by the torso). A plan
      * outside the new bound makes the warm start infeasible: the solve starts cold. */

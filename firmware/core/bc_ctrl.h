@@ -79,6 +79,7 @@ typedef struct {
     real_t ref_acc_max;      /* |h_dd| of the filtered height reference (m/s^2) */
     real_t ref_th_acc_max;   /* |th_dd| of the filtered torso reference (rad/s^2) */
     real_t mpc_z_tol;        /* rebuild the MPC prediction when z moves this far (m) */
+    real_t mpc_k_tol;        /* and its ankle bound when the load scale moves this far */
     /* Recovery (hip strategy): with |capture point| from rec_cp_lo to rec_cp_hi (m) the
      * ID-QP blends from nominal to recovery weights (bc_idqp_cfg_t), and the torso
      * reference follows the measured torso, so it returns from wherever the recovery
@@ -119,12 +120,14 @@ typedef struct {
     real_t qd_lpf_hz;                /* joint-velocity low-pass cut-off (Hz), 0 = off */
     real_t est_w_omega, est_w_max;   /* rad/s; |w| clamp (N m) */
     real_t est_w_gate;               /* innovation taken as an impulse (kg m^2/s) */
+    real_t est_w_gate_rec;           /* the same in full recovery, blended by it */
     real_t est_th_rate, est_th_max;  /* 1/s; |offset| clamp (rad) */
     real_t est_qd_still;             /* |qd| below which the robot stands still (rad/s) */
     real_t est_cp_still;             /* and |capture point| below this (m) */
     real_t est_k_rate;               /* load-scale adaptation rate (1/s) */
     real_t est_k_min, est_k_max;     /* clamp of the load scale */
     real_t mass_unc0, mass_unc_min;  /* relative load uncertainty: prior, floor */
+    real_t mass_unc_omega;           /* rate the prior's share decays at (rad/s) */
     real_t est_z_omega;              /* vertical ground-force observer poles (rad/s) */
     real_t est_ev_k, est_ev_x;       /* load-scale error, COM error (m) that are full
                                       * evidence of model error (foot margins) */
@@ -178,15 +181,15 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c);
     X(FALL_TICKS_MAX, "fall_ticks_max") X(FALL_CP_MAX, "fall_cp_max") \
     X(KD_DAMP, "kd_damp") X(REF_OMEGA, "ref_omega") X(REF_TH_OMEGA, "ref_th_omega") \
     X(REF_ACC_MAX, "ref_acc_max") X(REF_TH_ACC_MAX, "ref_th_acc_max") \
-    X(MPC_Z_TOL, "mpc_z_tol") X(REC_CP_LO, "rec_cp_lo") X(REC_CP_HI, "rec_cp_hi") \
+    X(MPC_Z_TOL, "mpc_z_tol") X(MPC_K_TOL, "mpc_k_tol") X(REC_CP_LO, "rec_cp_lo") X(REC_CP_HI, "rec_cp_hi") \
     X(REC_RELEASE_S, "rec_release_s") X(REC_LC_MAX_FWD, "rec_lc_max_fwd") \
     X(REC_LC_MAX_BACK, "rec_lc_max_back") X(REC_DH_FWD, "rec_dh_fwd") \
     X(REC_RISE_V, "rec_rise_v") X(REC_DH_BACK, "rec_dh_back") X(QD_LPF_HZ, "qd_lpf_hz") \
-    X(EST_W_OMEGA, "est_w_omega") X(EST_W_MAX, "est_w_max") X(EST_W_GATE, "est_w_gate") \
+    X(EST_W_OMEGA, "est_w_omega") X(EST_W_MAX, "est_w_max") X(EST_W_GATE, "est_w_gate") X(EST_W_GATE_REC, "est_w_gate_rec") \
     X(EST_TH_RATE, "est_th_rate") X(EST_TH_MAX, "est_th_max") \
     X(EST_QD_STILL, "est_qd_still") X(EST_CP_STILL, "est_cp_still") X(EST_K_RATE, "est_k_rate") \
     X(EST_K_MIN, "est_k_min") X(EST_K_MAX, "est_k_max") X(MASS_UNC0, "mass_unc0") \
-    X(MASS_UNC_MIN, "mass_unc_min") X(EST_Z_OMEGA, "est_z_omega") X(FZ_NOISE, "fz_noise") \
+    X(MASS_UNC_MIN, "mass_unc_min") X(MASS_UNC_OMEGA, "mass_unc_omega") X(EST_Z_OMEGA, "est_z_omega") X(FZ_NOISE, "fz_noise") \
     X(EST_EV_K, "est_ev_k") X(EST_EV_X, "est_ev_x") \
     X(TORQUE_UNC, "torque_unc")
 #define BC_CFG_ENUM_(id, name) BC_CFG_##id,
@@ -234,7 +237,7 @@ typedef struct {
 } bc_output_t;
 
 /* ISR -> MPC: the estimator's ALIP state and what the MPC task needs of this tick. */
-typedef struct { real_t s[BC_NS]; real_t h_ref; real_t recover; real_t cp; int valid; } bc_snapshot_t;
+typedef struct { real_t s[BC_NS]; real_t h_ref; real_t recover; real_t cp; real_t k_load; int valid; } bc_snapshot_t;
 /* MPC -> ISR: the plan, and the ALIP constants it was built with: cp_gain = 1/(m z omega)
  * (1/(kg m/s)) turns L into a capture-point offset, lc_max is the L_c bound in force. */
 typedef struct { real_t v0[BC_NV]; real_t v1[BC_NV]; int code, iters; unsigned flags;
@@ -283,6 +286,7 @@ typedef struct {
 typedef struct {
     bc_mpc_prob_t prob;
     real_t prob_h;                   /* height the problem was built for */
+    real_t prob_k;                   /* load scale of its ankle-torque bound */
     real_t lc_nom;                   /* the MPC's nominal L_c bound (kg m^2/s) */
     bc_mpc_ws_t ws;
     bc_mpc_result_t res;

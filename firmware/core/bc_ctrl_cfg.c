@@ -115,6 +115,7 @@ int bc_ctrl_cfg_validate(const bc_ctrl_cfg_t *c, int *field) {
     BC_CFG_CHECK(pos(c->ref_acc_max), REF_ACC_MAX);
     BC_CFG_CHECK(pos(c->ref_th_acc_max), REF_TH_ACC_MAX);
     BC_CFG_CHECK(nonneg(c->mpc_z_tol), MPC_Z_TOL);
+    BC_CFG_CHECK(nonneg(c->mpc_k_tol), MPC_K_TOL);
     /* Recovery: the band divides by rec_cp_hi - rec_cp_lo, the release by rec_release_s. */
     BC_CFG_CHECK(nonneg(c->rec_cp_lo), REC_CP_LO);
     BC_CFG_CHECK(c->rec_cp_hi > c->rec_cp_lo && bc_isfinite(c->rec_cp_hi), REC_CP_HI);
@@ -129,6 +130,7 @@ int bc_ctrl_cfg_validate(const bc_ctrl_cfg_t *c, int *field) {
     BC_CFG_CHECK(pos(c->est_w_omega) && c->est_w_omega * dt <= BC_R(0.5), EST_W_OMEGA);
     BC_CFG_CHECK(nonneg(c->est_w_max), EST_W_MAX);
     BC_CFG_CHECK(pos(c->est_w_gate), EST_W_GATE);
+    BC_CFG_CHECK(pos(c->est_w_gate_rec), EST_W_GATE_REC);
     BC_CFG_CHECK(nonneg(c->est_th_rate) && c->est_th_rate * dt <= BC_R(0.5), EST_TH_RATE);
     BC_CFG_CHECK(nonneg(c->est_th_max), EST_TH_MAX);
     BC_CFG_CHECK(nonneg(c->est_k_rate) && c->est_k_rate * dt <= BC_R(1.0), EST_K_RATE);
@@ -138,6 +140,7 @@ int bc_ctrl_cfg_validate(const bc_ctrl_cfg_t *c, int *field) {
     BC_CFG_CHECK(c->est_k_max > c->est_k_min && bc_isfinite(c->est_k_max), EST_K_MAX);
     BC_CFG_CHECK(c->mass_unc0 >= BC_R(0.0) && c->mass_unc0 < BC_R(1.0), MASS_UNC0);
     BC_CFG_CHECK(in_range(c->mass_unc_min, BC_R(0.0), c->mass_unc0), MASS_UNC_MIN);
+    BC_CFG_CHECK(pos(c->mass_unc_omega), MASS_UNC_OMEGA);   /* decay (1 + w t) e^(-w t) */
     BC_CFG_CHECK(pos(c->est_z_omega) && c->est_z_omega * dt <= BC_R(0.5), EST_Z_OMEGA);
     BC_CFG_CHECK(c->fz_noise >= BC_R(0.0) && c->fz_noise < BC_R(1.0), FZ_NOISE);
     BC_CFG_CHECK(pos(c->est_ev_k), EST_EV_K);     /* both divide (foot_scale) */

@@ -128,6 +128,37 @@ static void test_split_handoff(void) {
     BC_CHECK(torques_ok(&o));
 }
 
+/* The MPC's ankle-torque bound follows the load scale the vertical observer found: k m g
+ * d_max once k has moved more than mpc_k_tol, the model's m g d_max again when it returns,
+ * and a change within the tolerance keeps the bound (and the warm start). */
+static void test_mpc_ankle_bound_follows_load(void) {
+    bc_input_t in;
+    bc_output_t o;
+    real_t q[3], mgd;
+    bc_ctrl_cfg_default(&cfg);
+    BC_CHECK(bc_model_stance(&cfg.model, BC_R(0.9), q) == BC_OK);
+    BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
+    mgd = bc_model_total_mass(&cfg.model) * cfg.model.g * cfg.mpc.d_max;
+    make_input(&in, 1u, q);
+    bc_ctrl_fast_step(&ctrl, &in, &o);
+    bc_ctrl_mpc_step(&ctrl);
+    BC_CHECK_NEAR(ctrl.task.prob.vmax[1], mgd, BC_R(1e-4) * mgd);
+    ctrl.xfer.snap.k_load = BC_R(1.25);          /* what the ISR would publish */
+    bc_ctrl_mpc_step(&ctrl);
+    BC_CHECK_NEAR(ctrl.task.prob.vmax[1], BC_R(1.25) * mgd, BC_R(1e-4) * mgd);
+    ctrl.xfer.snap.k_load = BC_R(1.25) + BC_R(0.5) * cfg.mpc_k_tol;
+    bc_ctrl_mpc_step(&ctrl);
+    BC_CHECK_NEAR(ctrl.task.prob.vmax[1], BC_R(1.25) * mgd, BC_R(1e-4) * mgd);
+    ctrl.xfer.snap.k_load = BC_R(1.0);
+    bc_ctrl_mpc_step(&ctrl);
+    BC_CHECK_NEAR(ctrl.task.prob.vmax[1], mgd, BC_R(1e-4) * mgd);
+    /* And the ISR publishes its k_load with the state. */
+    ctrl.isr.k_load = BC_R(0.9);
+    make_input(&in, 2u, q);
+    bc_ctrl_fast_step(&ctrl, &in, &o);
+    BC_CHECK(ctrl.xfer.snap.k_load == ctrl.isr.k_load);
+}
+
 /* Recovery blend: full at a capture point past rec_cp_hi (torso reference pulled to the
  * measured torso, MPC L_c bound widened), released at exactly 1/rec_release_s per second,
  * nominal again (bound restored) once released. */
@@ -293,6 +324,7 @@ static void test_cfg_validate(void) {
     BC_BAD_CFG(cfg.est_w_omega = BC_R(0.0), EST_W_OMEGA, "est_w_omega");
     BC_BAD_CFG(cfg.est_w_max = BC_R(-1.0), EST_W_MAX, "est_w_max");
     BC_BAD_CFG(cfg.est_w_gate = BC_R(0.0), EST_W_GATE, "est_w_gate");
+    BC_BAD_CFG(cfg.est_w_gate_rec = BC_R(0.0), EST_W_GATE_REC, "est_w_gate_rec");
     BC_BAD_CFG(cfg.est_th_rate = BC_R(-1.0), EST_TH_RATE, "est_th_rate");
     BC_BAD_CFG(cfg.est_th_max = nan, EST_TH_MAX, "est_th_max");
     BC_BAD_CFG(cfg.est_k_rate = BC_R(2000.0), EST_K_RATE, "est_k_rate");   /* a = dt k > 1 */
@@ -301,6 +333,8 @@ static void test_cfg_validate(void) {
     BC_BAD_CFG(cfg.est_k_max = cfg.est_k_min, EST_K_MAX, "est_k_max");
     BC_BAD_CFG(cfg.mass_unc0 = BC_R(1.0), MASS_UNC0, "mass_unc0");
     BC_BAD_CFG(cfg.mass_unc_min = cfg.mass_unc0 + BC_R(0.01), MASS_UNC_MIN, "mass_unc_min");
+    BC_BAD_CFG(cfg.mpc_k_tol = BC_R(-0.01), MPC_K_TOL, "mpc_k_tol");
+    BC_BAD_CFG(cfg.mass_unc_omega = BC_R(0.0), MASS_UNC_OMEGA, "mass_unc_omega");
     BC_BAD_CFG(cfg.est_z_omega = BC_R(0.0), EST_Z_OMEGA, "est_z_omega");
     BC_BAD_CFG(cfg.fz_noise = BC_R(1.0), FZ_NOISE, "fz_noise");
     BC_BAD_CFG(cfg.torque_unc = BC_R(-0.1), TORQUE_UNC, "torque_unc");
@@ -491,7 +525,8 @@ const bc_test_case_t bc_tests_ctrl[] = {
     {"recovery_blend", test_recovery_blend}, {"recovery_squat", test_recovery_squat},
     {"recovery_rise", test_recovery_rise},
     {"mode_machine", test_mode_machine}, {"faults_config", test_faults_config},
-    {"split_handoff", test_split_handoff}, {"cfg_validate", test_cfg_validate},
+    {"split_handoff", test_split_handoff}, {"mpc_ankle_bound_follows_load", test_mpc_ankle_bound_follows_load},
+    {"cfg_validate", test_cfg_validate},
     {"closed_loop_caps", test_closed_loop_caps}, {"reject_streak", test_reject_streak},
     {"drop_foot_fault", test_drop_foot_fault}, {"init_unconfigured", test_init_unconfigured},
     {"squat_h_ref_min", test_squat_h_ref_min} };

@@ -147,6 +147,35 @@ actuation_delay_ms = 1
     assert w == pytest.approx(M_NOM * G * x_err, abs=1.5)
 
 
+def test_observer_converges_on_a_large_com_error(tmp_path):
+    """A plant whose real COM starts 64 mm behind the ankle while the model puts it over
+    it (a heavier torso whose COM sits low, long links, a payload, the ground tilted toe
+    up): the observer's innovation on the way in is larger than the MIT encoder's noise,
+    and must not be taken for a push. Before the gate was sized from est_w_max this run
+    never converged (w stalled near -12 N m) and fell at 1.2 s."""
+    res, r = run("""
+kind = "rist"
+duration_s = 8.0
+[plant]
+mass_scale = [1.0, 0.95, 1.15]
+length_scale = [0.92, 1.06, 1.08]
+payload_kg = 4.0
+com_offset = [0.48, 0.52, 0.47]
+torque_scale = [0.98, 0.97, 1.01]
+joint_friction_nm = [0.2, 0.15, 0.15]
+ground_slope_rad = 0.015
+encoder = "mit"
+velocity_noise_std = 0.01
+actuation_delay_ms = 2
+""", tmp_path)
+    assert r["com"][0, 0] < -0.06, "the start should hold a large real COM offset"
+    assert res["success"] and res["settle_time_s"] <= 5.0, res
+    assert res["foot_violations"] == {"tipped": 0, "slipped": 0}
+    w = r["est"][-1, 0]
+    x_err = r["com"][-1, 0] - r["com_ctrl"][-1, 0]
+    assert w < -20.0 and w == pytest.approx(M_NOM * G * x_err, abs=2.0), (w, x_err)
+
+
 def test_observer_estimates_a_constant_external_torque(tmp_path):
     """A constant 4 N horizontal force on the torso's COM (nominal plant) is a constant
     moment F z about the ankle: the ALIP observer finds it, and the controller leans the
