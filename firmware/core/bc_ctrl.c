@@ -88,14 +88,18 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->est_k_min = BC_R(0.6);
     c->est_k_max = BC_R(1.6);
     c->mass_unc0 = BC_R(0.1);        /* load prior: 0.2 cost RIST seed-1 run 68 */
-    /* The floor: the normal force the load scale cannot see. k matches the joints' torque
-     * load, and masses and lengths trade against each other in it: measured on tuning
-     * draws (+-20 % mass, +-10 % length) the real f_z is 0.88..1.07 of k m g at rest. */
-    c->mass_unc_min = BC_R(0.03);
-    /* The prior's share decays as fast as evidence of a wrong model can arrive; at the
-     * vertical observer's 60 rad/s it was gone before the first tenth of a second in
-     * which a lighter robot's f_z falls below the ID-QP's (tuning runs tipped at 40 ms). */
-    c->mass_unc_omega = BC_R(15.0);
+    /* The normal force the load scale cannot see, for a robot seen to differ (scaled by
+     * the evidence, like fz_noise): k matches the joints' torque load, and masses and
+     * lengths trade against each other in it; measured on tuning draws (+-20 % mass,
+     * +-10 % length) the real f_z is 0.88..1.07 of k m g at rest. Off by default: 3 %
+     * kept two more mismatch_stand runs of 200 clean but cost a hard nominal RIST start
+     * and a push-limit step (docs/firmware.md "Foot margins"). */
+    c->mass_unc_min = BC_R(0.0);
+    /* As fast as the vertical observer converges. 15 rad/s kept the prior through the
+     * first tenth of a second, in which a lighter robot's f_z falls below the ID-QP's
+     * (5 mismatch tuning runs tipped at 40 ms), but cost the hardest nominal starts,
+     * which need the last millimetres of the foot at once (RIST seed 1: 189 -> 185). */
+    c->mass_unc_omega = BC_R(60.0);
     c->est_z_omega = BC_R(60.0);     /* the prior's share is 10 % after 85 ms */
     c->fz_noise = BC_R(0.01);        /* both scaled by the evidence of model error */
     c->torque_unc = BC_R(0.02);
@@ -197,9 +201,10 @@ void bc_ctrl_reset(bc_ctrl_t *c) {
 }
 
 /* The foot in use (fraction of d_foot and mu): the CoP and friction limits hold for a real
- * normal force as low as the ID-QP's f_z times (1 - unc - ground force deficit - noise) and
- * a motor torque as high as (1 + torque_unc). unc: the prior load uncertainty, decaying as
- * the vertical observer converges; the deficit is what the observer measures. */
+ * normal force as low as the ID-QP's f_z times (1 - unc - ground force error - ev (noise +
+ * unseen load)) and a motor torque as high as (1 + ev torque_unc). unc: the prior load
+ * uncertainty, decaying at mass_unc_omega; the error is what the vertical observer finds,
+ * either sign; ev: the evidence that the robot is not the model. */
 static real_t foot_scale(const bc_ctrl_t *c) {
     const bc_ctrl_cfg_t *cfg = c->cfg;
     real_t mg = bc_model_total_mass(&cfg->model) * cfg->model.g * c->isr.k_load;
@@ -214,7 +219,8 @@ static real_t foot_scale(const bc_ctrl_t *c) {
                                           * cfg->est_ev_x);
     real_t f;
     ev = bc_clamp(ev, BC_R(0.0), BC_R(1.0));
-    f = (BC_R(1.0) - c->isr.unc - lack - ev * cfg->fz_noise) / (BC_R(1.0) + ev * cfg->torque_unc);
+    f = (BC_R(1.0) - c->isr.unc - lack - ev * (cfg->fz_noise + cfg->mass_unc_min))
+        / (BC_R(1.0) + ev * cfg->torque_unc);
     return bc_clamp(f, BC_R(0.05), BC_R(1.0));
 }
 
@@ -312,8 +318,7 @@ static void offset_free(bc_ctrl_t *c, real_t dt) {
      * mass_unc_omega, down to the floor; est_t stops at 10 s, where the share is gone. */
     if (e->est_t < BC_R(10.0)) e->est_t += dt;
     g = cfg->mass_unc_omega * e->est_t;
-    e->unc = cfg->mass_unc_min + (cfg->mass_unc0 - cfg->mass_unc_min)
-             * (BC_R(1.0) + g) * bc_exp(-g);
+    e->unc = cfg->mass_unc0 * (BC_R(1.0) + g) * bc_exp(-g);
     /* ALIP observer, both poles at -wo: L_hat' = m g x + u_a + w + 2 wo e, w' = wo^2 e,
      * u_a = -tau_ankle (the ALIP's input is about +y, the joint torque CCW). It runs in
      * recovery too (about the ankle the ALIP is exact for the real robot, so w is still

@@ -114,9 +114,10 @@ typedef struct {
      *    est_cp_still, |qd| < est_qd_still): zero hip torque is the real torso COM over the hip,
      *    upright along gravity whatever the model or the ground slope.
      *  - foot margins: the ID-QP's CoP and friction limits hold for a normal force as
-     *    low as its prediction times 1 - (prior load uncertainty, from mass_unc0 decaying
-     *    as the vertical observer converges) - (the force deficit that observer finds) -
-     *    fz_noise, and a motor torque as high as 1 + torque_unc. */
+     *    low as its prediction times 1 - (prior load uncertainty, mass_unc0 decaying at
+     *    mass_unc_omega) - (the force error that observer finds, either sign) - ev
+     *    (fz_noise + mass_unc_min), and a motor torque as high as 1 + ev torque_unc; ev
+     *    in [0, 1] is the evidence of model error (est_ev_k, est_ev_x). */
     real_t qd_lpf_hz;                /* joint-velocity low-pass cut-off (Hz), 0 = off */
     real_t est_w_omega, est_w_max;   /* rad/s; |w| clamp (N m) */
     real_t est_w_gate;               /* innovation taken as an impulse (kg m^2/s) */
@@ -126,7 +127,7 @@ typedef struct {
     real_t est_cp_still;             /* and |capture point| below this (m) */
     real_t est_k_rate;               /* load-scale adaptation rate (1/s) */
     real_t est_k_min, est_k_max;     /* clamp of the load scale */
-    real_t mass_unc0, mass_unc_min;  /* relative load uncertainty: prior, floor */
+    real_t mass_unc0, mass_unc_min;  /* relative load uncertainty: prior; unseen, if it differs */
     real_t mass_unc_omega;           /* rate the prior's share decays at (rad/s) */
     real_t est_z_omega;              /* vertical ground-force observer poles (rad/s) */
     real_t est_ev_k, est_ev_x;       /* load-scale error, COM error (m) that are full

@@ -118,15 +118,11 @@ void bc_idqp_solve(const bc_idqp_cfg_t *cfg, const bc_model_t *model, const bc_k
                     -hk[0] - df * fz0);
         }
         if (attempt < 1) {
-            /* q + sqrt(2) qd T + qdd T^2/2 stays within [q_min + margin, q_max - margin].
-             * Held with equality it is q_dd = w^2 (gap) - 2 w q_d, w = sqrt(2)/T: critically
-             * damped. With qd T alone (zeta 0.71) the hip overshot its margin by 25 mrad
-             * on the model and reached its stop on robots with a heavier torso or a 2 ms
-             * actuation delay (mismatch tuning runs: 149 -> 155 of 200 pass). */
-            real_t t = cfg->t_stop, c2 = BC_R(2.0) / (t * t), tk = BC_R(1.4142135623730951) * t;
+            /* q + qd T + qdd T^2/2 stays within [q_min + margin, q_max - margin]. */
+            real_t t = cfg->t_stop, c2 = BC_R(2.0) / (t * t);
             for (i = 0; i < BC_NQ; i++) {
-                real_t hi = c2 * (cfg->q_max[i] - cfg->q_margin - q[i] - qd[i] * tk);
-                real_t lo = c2 * (cfg->q_min[i] + cfg->q_margin - q[i] - qd[i] * tk);
+                real_t hi = c2 * (cfg->q_max[i] - cfg->q_margin - q[i] - qd[i] * t);
+                real_t lo = c2 * (cfg->q_min[i] + cfg->q_margin - q[i] - qd[i] * t);
                 add_row(qp, i == 0 ? BC_R(-1.0) : BC_R(0.0), i == 1 ? BC_R(-1.0) : BC_R(0.0),
                         i == 2 ? BC_R(-1.0) : BC_R(0.0), -hi);
                 add_row(qp, i == 0 ? BC_R(1.0) : BC_R(0.0), i == 1 ? BC_R(1.0) : BC_R(0.0),

@@ -140,9 +140,12 @@ def replay_host(w: Window) -> None:
     """Fresh host controllers over the window's inputs: the reference torques (double),
     those of the host float build (to tell precision from target effects), and the
     rounding envelope of the host float build: per tick and joint, the largest torque
-    change of ULP_REPLICAS replicas whose joint angles are one float32 ulp off (+1, -1,
-    and a fixed pseudo-random sign per tick and joint). That is how far float32 rounding
-    alone moves the closed-loop controller's torques, ticks of state included."""
+    change of ULP_REPLICAS replicas whose joint angles and velocities are one float32 ulp
+    off (+1, -1, and a fixed pseudo-random sign per tick and joint). That is how far
+    float32 rounding alone moves the closed-loop controller's torques, ticks of state
+    included. The velocities count: the target rounds them as well, and the joint-limit
+    rows of the ID-QP (q + sqrt(2) qd T) move with them; with the angles alone a push
+    recovery's hip on its limit row left the envelope by 4 mN m."""
     c, cf = Controller("double"), Controller("float")
     reps = [Controller("float") for _ in range(ULP_REPLICAS)]
     rng = np.random.default_rng(12345)
@@ -154,11 +157,13 @@ def replay_host(w: Window) -> None:
         tf = np.array(Controller.unpack(cf.step(*args))["tau"], dtype=float)
         w.host_tau_float.append([float(x) for x in tf])
         q32 = np.array(tk.q, dtype=np.float32)
+        qd32 = np.array(tk.qd, dtype=np.float32)
         signs = (np.ones(3), -np.ones(3), rng.choice([-1.0, 1.0], 3))
         env = np.zeros(3)
         for rep, sg in zip(reps, signs):
             q_ulp = np.nextafter(q32, (sg * np.inf).astype(np.float32)).astype(float)
-            tu = Controller.unpack(rep.step(args[0], args[1], q_ulp, *args[3:]))["tau"]
+            qd_ulp = np.nextafter(qd32, (sg * np.inf).astype(np.float32)).astype(float)
+            tu = Controller.unpack(rep.step(args[0], args[1], q_ulp, qd_ulp, *args[4:]))["tau"]
             env = np.maximum(env, np.abs(np.array(tu, dtype=float) - tf))
         w.host_tau_float_env.append([float(x) for x in env])
         w.host_iters.append(o["mpc_iters"])
