@@ -91,10 +91,9 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     /* The normal force the load scale cannot see, for a robot seen to differ (scaled by
      * the evidence, like fz_noise): k matches the joints' torque load, and masses and
      * lengths trade against each other in it; measured on tuning draws (+-20 % mass,
-     * +-10 % length) the real f_z is 0.88..1.07 of k m g at rest. Off by default: 3 %
-     * kept two more mismatch_stand runs of 200 clean but cost a hard nominal RIST start
-     * and a push-limit step (docs/firmware.md "Foot margins"). */
-    c->mass_unc_min = BC_R(0.0);
+     * +-10 % length) the real f_z is 0.88..1.07 of k m g at rest. Scaled by the load
+     * scale's evidence |k - 1|/est_ev_k alone (docs/firmware.md "Foot margins"). */
+    c->mass_unc_min = BC_R(0.03);
     /* As fast as the vertical observer converges. 15 rad/s kept the prior through the
      * first tenth of a second, in which a lighter robot's f_z falls below the ID-QP's
      * (5 mismatch tuning runs tipped at 40 ms), but cost the hardest nominal starts,
@@ -219,7 +218,10 @@ static real_t foot_scale(const bc_ctrl_t *c) {
                                           * cfg->est_ev_x);
     real_t f;
     ev = bc_clamp(ev, BC_R(0.0), BC_R(1.0));
-    f = (BC_R(1.0) - c->isr.unc - lack - ev * (cfg->fz_noise + cfg->mass_unc_min))
+    /* The unseen load goes with the load scale's own evidence only: a push moves w (and
+     * so ev) on the model's own robot, not k. */
+    f = (BC_R(1.0) - c->isr.unc - lack - ev * cfg->fz_noise
+         - bc_min(BC_R(1.0), bc_fabs(c->isr.k_load - BC_R(1.0)) / cfg->est_ev_k) * cfg->mass_unc_min)
         / (BC_R(1.0) + ev * cfg->torque_unc);
     return bc_clamp(f, BC_R(0.05), BC_R(1.0));
 }

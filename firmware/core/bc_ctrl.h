@@ -116,8 +116,9 @@ typedef struct {
      *  - foot margins: the ID-QP's CoP and friction limits hold for a normal force as
      *    low as its prediction times 1 - (prior load uncertainty, mass_unc0 decaying at
      *    mass_unc_omega) - (the force error that observer finds, either sign) - ev
-     *    (fz_noise + mass_unc_min), and a motor torque as high as 1 + ev torque_unc; ev
-     *    in [0, 1] is the evidence of model error (est_ev_k, est_ev_x). */
+     *    fz_noise - ev_k mass_unc_min, and a motor torque as high as 1 + ev torque_unc;
+     *    ev in [0, 1] is the evidence of model error (est_ev_k, est_ev_x), ev_k the load
+     *    scale's share of it. */
     real_t qd_lpf_hz;                /* joint-velocity low-pass cut-off (Hz), 0 = off */
     real_t est_w_omega, est_w_max;   /* rad/s; |w| clamp (N m) */
     real_t est_w_gate;               /* innovation taken as an impulse (kg m^2/s) */
