@@ -94,11 +94,6 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
      * +-10 % length) the real f_z is 0.88..1.07 of k m g at rest. Scaled by the load
      * scale's evidence |k - 1|/est_ev_k alone (docs/firmware.md "Foot margins"). */
     c->mass_unc_min = BC_R(0.03);
-    /* As fast as the vertical observer converges. 15 rad/s kept the prior through the
-     * first tenth of a second, in which a lighter robot's f_z falls below the ID-QP's
-     * (5 mismatch tuning runs tipped at 40 ms), but cost the hardest nominal starts,
-     * which need the last millimetres of the foot at once (RIST seed 1: 189 -> 185). */
-    c->mass_unc_omega = BC_R(60.0);
     c->est_z_omega = BC_R(60.0);     /* the prior's share is 10 % after 85 ms */
     c->fz_noise = BC_R(0.01);        /* both scaled by the evidence of model error */
     c->torque_unc = BC_R(0.02);
@@ -202,8 +197,9 @@ void bc_ctrl_reset(bc_ctrl_t *c) {
 /* The foot in use (fraction of d_foot and mu): the CoP and friction limits hold for a real
  * normal force as low as the ID-QP's f_z times (1 - unc - ground force error - ev (noise +
  * unseen load)) and a motor torque as high as (1 + ev torque_unc). unc: the prior load
- * uncertainty, decaying at mass_unc_omega; the error is what the vertical observer finds,
- * either sign; ev: the evidence that the robot is not the model. */
+ * uncertainty, decaying as the vertical observer converges; the error is what that
+ * observer finds, either sign; ev: the evidence that the robot is not the model, ev_k
+ * the load scale's share of it. */
 static real_t foot_scale(const bc_ctrl_t *c) {
     const bc_ctrl_cfg_t *cfg = c->cfg;
     real_t mg = bc_model_total_mass(&cfg->model) * cfg->model.g * c->isr.k_load;
@@ -213,16 +209,15 @@ static real_t foot_scale(const bc_ctrl_t *c) {
      * and torque-constant allowances scale with it, so the model's own robot keeps the
      * whole foot and a robot that is seen to differ keeps a margin for what it may
      * differ in that no observer sees (its motors' torque constants). */
-    real_t ev = bc_fabs(c->isr.k_load - BC_R(1.0)) / cfg->est_ev_k
-              + bc_fabs(c->isr.w_hat) / (bc_model_total_mass(&cfg->model) * cfg->model.g
+    const real_t ev_k = bc_fabs(c->isr.k_load - BC_R(1.0)) / cfg->est_ev_k;
+    real_t ev = ev_k + bc_fabs(c->isr.w_hat) / (bc_model_total_mass(&cfg->model) * cfg->model.g
                                           * cfg->est_ev_x);
     real_t f;
     ev = bc_clamp(ev, BC_R(0.0), BC_R(1.0));
     /* The unseen load goes with the load scale's own evidence only: a push moves w (and
      * so ev) on the model's own robot, not k. */
     f = (BC_R(1.0) - c->isr.unc - lack - ev * cfg->fz_noise
-         - bc_min(BC_R(1.0), bc_fabs(c->isr.k_load - BC_R(1.0)) / cfg->est_ev_k) * cfg->mass_unc_min)
-        / (BC_R(1.0) + ev * cfg->torque_unc);
+         - bc_min(BC_R(1.0), ev_k) * cfg->mass_unc_min) / (BC_R(1.0) + ev * cfg->torque_unc);
     return bc_clamp(f, BC_R(0.05), BC_R(1.0));
 }
 
@@ -316,10 +311,12 @@ static void offset_free(bc_ctrl_t *c, real_t dt) {
      * the real robot and the height task has no steady error. Clamped (no wind-up). */
     e->k_load = bc_clamp(e->k_load - dt * cfg->est_k_rate * e->wz_hat / mg,
                          cfg->est_k_min, cfg->est_k_max);
-    /* The prior's share of the load uncertainty decays as (1 + w t) e^(-w t), w =
-     * mass_unc_omega, down to the floor; est_t stops at 10 s, where the share is gone. */
+    /* The prior's share of the load uncertainty decays as the observer's error does,
+     * (1 + wz t) e^(-wz t); est_t stops at 10 s, where the share is 0. A slower decay
+     * (15 rad/s) kept it for lighter robots whose f_z falls below the ID-QP's within
+     * 40 ms, but cost the hardest nominal starts (docs/firmware.md "Foot margins"). */
     if (e->est_t < BC_R(10.0)) e->est_t += dt;
-    g = cfg->mass_unc_omega * e->est_t;
+    g = wz * e->est_t;
     e->unc = cfg->mass_unc0 * (BC_R(1.0) + g) * bc_exp(-g);
     /* ALIP observer, both poles at -wo: L_hat' = m g x + u_a + w + 2 wo e, w' = wo^2 e,
      * u_a = -tau_ankle (the ALIP's input is about +y, the joint torque CCW). It runs in

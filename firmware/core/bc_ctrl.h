@@ -114,8 +114,8 @@ typedef struct {
      *    est_cp_still, |qd| < est_qd_still): zero hip torque is the real torso COM over the hip,
      *    upright along gravity whatever the model or the ground slope.
      *  - foot margins: the ID-QP's CoP and friction limits hold for a normal force as
-     *    low as its prediction times 1 - (prior load uncertainty, mass_unc0 decaying at
-     *    mass_unc_omega) - (the force error that observer finds, either sign) - ev
+     *    low as its prediction times 1 - (prior load uncertainty, mass_unc0 decaying as
+     *    the vertical observer converges) - (the force error that observer finds, either sign) - ev
      *    fz_noise - ev_k mass_unc_min, and a motor torque as high as 1 + ev torque_unc;
      *    ev in [0, 1] is the evidence of model error (est_ev_k, est_ev_x), ev_k the load
      *    scale's share of it. */
@@ -129,7 +129,6 @@ typedef struct {
     real_t est_k_rate;               /* load-scale adaptation rate (1/s) */
     real_t est_k_min, est_k_max;     /* clamp of the load scale */
     real_t mass_unc0, mass_unc_min;  /* relative load uncertainty: prior; unseen, if it differs */
-    real_t mass_unc_omega;           /* rate the prior's share decays at (rad/s) */
     real_t est_z_omega;              /* vertical ground-force observer poles (rad/s) */
     real_t est_ev_k, est_ev_x;       /* load-scale error, COM error (m) that are full
                                       * evidence of model error (foot margins) */
@@ -191,7 +190,7 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c);
     X(EST_TH_RATE, "est_th_rate") X(EST_TH_MAX, "est_th_max") \
     X(EST_QD_STILL, "est_qd_still") X(EST_CP_STILL, "est_cp_still") X(EST_K_RATE, "est_k_rate") \
     X(EST_K_MIN, "est_k_min") X(EST_K_MAX, "est_k_max") X(MASS_UNC0, "mass_unc0") \
-    X(MASS_UNC_MIN, "mass_unc_min") X(MASS_UNC_OMEGA, "mass_unc_omega") X(EST_Z_OMEGA, "est_z_omega") X(FZ_NOISE, "fz_noise") \
+    X(MASS_UNC_MIN, "mass_unc_min") X(EST_Z_OMEGA, "est_z_omega") X(FZ_NOISE, "fz_noise") \
     X(EST_EV_K, "est_ev_k") X(EST_EV_X, "est_ev_x") \
     X(TORQUE_UNC, "torque_unc")
 #define BC_CFG_ENUM_(id, name) BC_CFG_##id,

@@ -140,7 +140,6 @@ int bc_ctrl_cfg_validate(const bc_ctrl_cfg_t *c, int *field) {
     BC_CFG_CHECK(c->est_k_max > c->est_k_min && bc_isfinite(c->est_k_max), EST_K_MAX);
     BC_CFG_CHECK(c->mass_unc0 >= BC_R(0.0) && c->mass_unc0 < BC_R(1.0), MASS_UNC0);
     BC_CFG_CHECK(in_range(c->mass_unc_min, BC_R(0.0), c->mass_unc0), MASS_UNC_MIN);
-    BC_CFG_CHECK(pos(c->mass_unc_omega), MASS_UNC_OMEGA);   /* decay (1 + w t) e^(-w t) */
     BC_CFG_CHECK(pos(c->est_z_omega) && c->est_z_omega * dt <= BC_R(0.5), EST_Z_OMEGA);
     BC_CFG_CHECK(c->fz_noise >= BC_R(0.0) && c->fz_noise < BC_R(1.0), FZ_NOISE);
     BC_CFG_CHECK(pos(c->est_ev_k), EST_EV_K);     /* both divide (foot_scale) */

@@ -334,7 +334,6 @@ static void test_cfg_validate(void) {
     BC_BAD_CFG(cfg.mass_unc0 = BC_R(1.0), MASS_UNC0, "mass_unc0");
     BC_BAD_CFG(cfg.mass_unc_min = cfg.mass_unc0 + BC_R(0.01), MASS_UNC_MIN, "mass_unc_min");
     BC_BAD_CFG(cfg.mpc_k_tol = BC_R(-0.01), MPC_K_TOL, "mpc_k_tol");
-    BC_BAD_CFG(cfg.mass_unc_omega = BC_R(0.0), MASS_UNC_OMEGA, "mass_unc_omega");
     BC_BAD_CFG(cfg.est_z_omega = BC_R(0.0), EST_Z_OMEGA, "est_z_omega");
     BC_BAD_CFG(cfg.fz_noise = BC_R(1.0), FZ_NOISE, "fz_noise");
     BC_BAD_CFG(cfg.torque_unc = BC_R(-0.1), TORQUE_UNC, "torque_unc");

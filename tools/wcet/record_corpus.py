@@ -143,9 +143,8 @@ def replay_host(w: Window) -> None:
     change of ULP_REPLICAS replicas whose joint angles and velocities are one float32 ulp
     off (+1, -1, and a fixed pseudo-random sign per tick and joint). That is how far
     float32 rounding alone moves the closed-loop controller's torques, ticks of state
-    included. The velocities count: the target rounds them as well, and the joint-limit
-    rows of the ID-QP (q + sqrt(2) qd T) move with them; with the angles alone a push
-    recovery's hip on its limit row left the envelope by 4 mN m."""
+    included. The velocities count: the target rounds them as well, and every velocity
+    term (damping, the joint-limit rows' qd T) moves with them."""
     c, cf = Controller("double"), Controller("float")
     reps = [Controller("float") for _ in range(ULP_REPLICAS)]
     rng = np.random.default_rng(12345)
