@@ -69,6 +69,16 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c) {
     c->rec_dh_fwd = BC_R(0.16);
     c->rec_rise_v = BC_R(0.1);
     c->qd_lpf_hz = BC_R(100.0);
+    /* rad/s. The MPC's L is the ALIP's prediction corrected toward the measured L: with
+     * the measured L the MIT velocity LSB (about 1 kg m^2/s of L) moved the planned
+     * ankle torque by 12 N m from tick to tick (99th percentile) and tipped robots
+     * riding the toe; at 40 it moves by 0.7. */
+    c->est_l_omega = BC_R(40.0);
+    /* kg m^2/s: above the LSB's excursions; a push (0.8 a tick at 15 N s) passes it in
+     * two ticks, and the MPC then takes the measured L for est_l_hold (s), the push's
+     * force being what the prediction lacks. */
+    c->est_l_gate = BC_R(1.5);
+    c->est_l_hold = BC_R(0.05);
     c->est_w_omega = BC_R(4.0);      /* 0.5 s to settle the ALIP offset */
     /* kg m^2/s. Above the innovation a step of est_w_max leaves on its way in, est_w_max
      * / (e est_w_omega) = 3.7: at 1.5 a COM error over 37 mm never converged, each
@@ -109,12 +119,13 @@ static real_t plan_cp_gain(const bc_mpc_prob_t *p) {
 
 static void est_reset(bc_ctrl_t *c) {
     bc_isr_state_t *e = &c->isr;
-    e->L_hat = e->w_hat = e->th_off = BC_R(0.0);
+    e->L_hat = e->L_f = e->w_hat = e->th_off = BC_R(0.0);
     e->k_load = BC_R(1.0);
     e->unc = c->cfg->mass_unc0;
     e->pz_hat = e->wz_hat = BC_R(0.0);
     e->est_t = BC_R(0.0);
     e->est_init = 0;
+    e->l_hold = BC_R(0.0);
 }
 
 int bc_ctrl_init(bc_ctrl_t *c, const bc_ctrl_cfg_t *cfg) {
@@ -293,7 +304,7 @@ static void offset_free(bc_ctrl_t *c, real_t dt) {
     real_t err, km = e->k_load * mt, g;
     if (!e->est_init || e->mode != BC_MODE_BALANCE) {
         /* Not balancing: hold the estimates, start the observers from the measurement. */
-        e->L_hat = e->s[1];
+        e->L_hat = e->L_f = e->s[1];
         e->pz_hat = km * e->kin.comd[1];
         e->wz_hat = BC_R(0.0);
         e->est_t = BC_R(0.0);
@@ -331,6 +342,17 @@ static void offset_free(bc_ctrl_t *c, real_t dt) {
     } else {
         e->L_hat += dt * (mg * e->s[0] - e->tau[0] + e->w_hat + BC_R(2.0) * wo * err);
         e->w_hat = bc_clamp(e->w_hat + dt * wo * wo * err, -cfg->est_w_max, cfg->est_w_max);
+    }
+    /* The MPC's L: the same prediction (with this tick's w), corrected at est_l_omega;
+     * an innovation above est_l_gate is an impulse, and the measured L is taken as it
+     * is for est_l_hold. est_l_omega = 0: always the measured L. */
+    err = e->s[1] - e->L_f;
+    if (bc_fabs(err) > cfg->est_l_gate) e->l_hold = cfg->est_l_hold;
+    if (cfg->est_l_omega <= BC_R(0.0) || e->l_hold > BC_R(0.0)) {
+        e->L_f = e->s[1];
+        e->l_hold = bc_max(e->l_hold - dt, BC_R(0.0));
+    } else {
+        e->L_f += dt * (mg * e->s[0] - e->tau[0] + e->w_hat + cfg->est_l_omega * err);
     }
     /* Torso: only in quiet standing (capture point within est_cp_still of the ankle,
      * every |qd| < est_qd_still), where the commanded hip torque is the real torso's
@@ -418,7 +440,7 @@ static int estimate(bc_ctrl_t *c, const bc_input_t *in, bc_output_t *out) {
     seq = c->xfer.snap_seq;
     c->xfer.snap_seq = seq + 1u;
     BC_BARRIER();
-    c->xfer.snap.s[0] = alip_x(c); c->xfer.snap.s[1] = c->isr.s[1];
+    c->xfer.snap.s[0] = alip_x(c); c->xfer.snap.s[1] = c->isr.L_f;
     c->xfer.snap.h_ref = c->isr.hf[0];
     c->xfer.snap.recover = c->isr.recover;
     c->xfer.snap.cp = c->isr.cp;

@@ -105,6 +105,9 @@ typedef struct {
      *    x_c + w/(m g): at rest it drives the commanded ankle torque, not the model's
      *    x_c, to zero, and zero ankle torque is the real COM over the ankle. Runs in
      *    recovery too; an innovation above est_w_gate is an impulse and restarts it.
+     *  - the MPC's L: the ALIP's prediction with w, corrected toward the measured L at
+     *    est_l_omega (the encoder's LSB does not reach the plan); an innovation above
+     *    est_l_gate (a push) makes it the measured L for est_l_hold.
      *  - vertical observer (poles -est_z_omega): the real vertical dynamics against the
      *    ID-QP's ground force; the load scale k integrates the force it finds missing
      *    at est_k_rate (1/s), clamped to [est_k_min, est_k_max]; the ID-QP's dynamics
@@ -120,6 +123,10 @@ typedef struct {
      *    ev in [0, 1] is the evidence of model error (est_ev_k, est_ev_x), ev_k the load
      *    scale's share of it. */
     real_t qd_lpf_hz;                /* joint-velocity low-pass cut-off (Hz), 0 = off */
+    real_t est_l_omega;              /* the MPC's L: model-predicted, corrected at this
+                                      * rate (rad/s) toward the measured L; 0 = measured */
+    real_t est_l_gate;               /* its innovation taken as an impulse (kg m^2/s) */
+    real_t est_l_hold;               /* after which it is the measured L for this long (s) */
     real_t est_w_omega, est_w_max;   /* rad/s; |w| clamp (N m) */
     real_t est_w_gate;               /* innovation taken as an impulse (kg m^2/s) */
     real_t est_w_gate_rec;           /* the same in full recovery, blended by it */
@@ -185,7 +192,7 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c);
     X(MPC_Z_TOL, "mpc_z_tol") X(MPC_K_TOL, "mpc_k_tol") X(REC_CP_LO, "rec_cp_lo") X(REC_CP_HI, "rec_cp_hi") \
     X(REC_RELEASE_S, "rec_release_s") X(REC_LC_MAX_FWD, "rec_lc_max_fwd") \
     X(REC_LC_MAX_BACK, "rec_lc_max_back") X(REC_DH_FWD, "rec_dh_fwd") \
-    X(REC_RISE_V, "rec_rise_v") X(REC_DH_BACK, "rec_dh_back") X(QD_LPF_HZ, "qd_lpf_hz") \
+    X(REC_RISE_V, "rec_rise_v") X(REC_DH_BACK, "rec_dh_back") X(QD_LPF_HZ, "qd_lpf_hz") X(EST_L_OMEGA, "est_l_omega") X(EST_L_GATE, "est_l_gate") X(EST_L_HOLD, "est_l_hold") \
     X(EST_W_OMEGA, "est_w_omega") X(EST_W_MAX, "est_w_max") X(EST_W_GATE, "est_w_gate") X(EST_W_GATE_REC, "est_w_gate_rec") \
     X(EST_TH_RATE, "est_th_rate") X(EST_TH_MAX, "est_th_max") \
     X(EST_QD_STILL, "est_qd_still") X(EST_CP_STILL, "est_cp_still") X(EST_K_RATE, "est_k_rate") \
@@ -272,6 +279,8 @@ typedef struct {
     unsigned reject_bits;            /* BC_FAULT_* of the reasons in the streak */
     /* Offset-free estimator (bc_ctrl_cfg_t est_*). */
     real_t L_hat;                    /* observer's L (kg m^2/s) */
+    real_t L_f;                      /* the MPC's L (kg m^2/s), est_l_omega */
+    real_t l_hold;                   /* time left of taking the measured L (s) */
     real_t w_hat;                    /* ALIP moment disturbance (N m) */
     real_t th_off;                   /* torso reference offset (rad) */
     real_t k_load;                   /* load scale, real / model */

@@ -129,6 +129,9 @@ int bc_ctrl_cfg_validate(const bc_ctrl_cfg_t *c, int *field) {
     BC_CFG_CHECK(nonneg(c->qd_lpf_hz) && c->qd_lpf_hz * dt <= BC_R(0.5), QD_LPF_HZ); /* Nyquist */
     BC_CFG_CHECK(pos(c->est_w_omega) && c->est_w_omega * dt <= BC_R(0.5), EST_W_OMEGA);
     BC_CFG_CHECK(nonneg(c->est_w_max), EST_W_MAX);
+    BC_CFG_CHECK(c->est_l_omega >= BC_R(0.0) && c->est_l_omega * dt <= BC_R(0.5), EST_L_OMEGA);
+    BC_CFG_CHECK(pos(c->est_l_gate), EST_L_GATE);
+    BC_CFG_CHECK(c->est_l_hold >= BC_R(0.0) && c->est_l_hold <= BC_R(1.0), EST_L_HOLD);
     BC_CFG_CHECK(pos(c->est_w_gate), EST_W_GATE);
     BC_CFG_CHECK(pos(c->est_w_gate_rec), EST_W_GATE_REC);
     BC_CFG_CHECK(nonneg(c->est_th_rate) && c->est_th_rate * dt <= BC_R(0.5), EST_TH_RATE);

@@ -321,6 +321,10 @@ static void test_cfg_validate(void) {
     /* the offset-free estimator */
     BC_BAD_CFG(cfg.qd_lpf_hz = BC_R(-1.0), QD_LPF_HZ, "qd_lpf_hz");
     BC_BAD_CFG(cfg.qd_lpf_hz = BC_R(600.0), QD_LPF_HZ, "qd_lpf_hz");   /* past Nyquist */
+    BC_BAD_CFG(cfg.est_l_omega = BC_R(-1.0), EST_L_OMEGA, "est_l_omega");
+    BC_BAD_CFG(cfg.est_l_omega = BC_R(600.0), EST_L_OMEGA, "est_l_omega");   /* dt K > 0.5 */
+    BC_BAD_CFG(cfg.est_l_gate = BC_R(0.0), EST_L_GATE, "est_l_gate");
+    BC_BAD_CFG(cfg.est_l_hold = BC_R(-0.01), EST_L_HOLD, "est_l_hold");
     BC_BAD_CFG(cfg.est_w_omega = BC_R(0.0), EST_W_OMEGA, "est_w_omega");
     BC_BAD_CFG(cfg.est_w_max = BC_R(-1.0), EST_W_MAX, "est_w_max");
     BC_BAD_CFG(cfg.est_w_gate = BC_R(0.0), EST_W_GATE, "est_w_gate");

@@ -136,8 +136,8 @@ actuation_delay_ms = 1
     assert res["success"] and res["settle_time_s"] <= 5.0, res
     assert res["foot_violations"] == {"tipped": 0, "slipped": 0}
     last = r["t"] > 5.0
-    # Ankle and hip torques at zero on average (N m); the encoder's LSB flips make the
-    # ankle torque chatter by about +-10 N m around it.
+    # Ankle and hip torques at zero on average (N m), around which the encoder's LSB
+    # flips still move them (by about 1 N m).
     assert abs(r["tau"][last, 0].mean()) < 0.5
     assert abs(r["tau"][last, 2].mean()) < 0.5
     # w explains the model's COM error: m g (x_true - x_model) at the end, within friction
@@ -174,6 +174,31 @@ actuation_delay_ms = 2
     w = r["est"][-1, 0]
     x_err = r["com"][-1, 0] - r["com_ctrl"][-1, 0]
     assert w < -20.0 and w == pytest.approx(M_NOM * G * x_err, abs=2.0), (w, x_err)
+
+
+def test_encoder_quantisation_does_not_reach_the_ankle(tmp_path):
+    """The model's own robot standing on MIT encoders (velocity LSB 0.032 rad/s) with
+    velocity noise and a 2 ms delay: the MPC's L is predicted by the ALIP and corrected
+    toward the measured L at est_l_omega, so the LSB's flips do not reach the ankle.
+    With the measured L the ankle torque jumped by 12 N m from one tick to the next
+    (99th percentile) and rode the toe on those jumps (docs/firmware.md "The MPC's L")."""
+    res, r = run("""
+kind = "rist"
+duration_s = 3.0
+[perturbation]
+q_rad = 0.02
+qd_rad_s = 0.02
+[plant]
+encoder = "mit"
+velocity_noise_std = 0.01
+actuation_delay_ms = 2
+""", tmp_path)
+    assert res["criteria"]["set"] == "mismatch" and res["clean"], res
+    t, tau = r["t"], r["tau"]
+    jump = np.abs(np.diff(tau[:, 0]))[t[1:] > 0.5]
+    assert np.percentile(jump, 99) < 2.0, np.percentile(jump, 99)
+    # The ankle torque still follows the real state: it holds the start's offset.
+    assert np.max(np.abs(tau[:, 0])) > 3.0
 
 
 def test_observer_estimates_a_constant_external_torque(tmp_path):
