@@ -179,7 +179,7 @@ void bc_ctrl_cfg_default(bc_ctrl_cfg_t *c);
     X(IDQP_UA_FZ_REC, "idqp.ua_fz_rec") X(IDQP_W_DU, "idqp.w_du") \
     X(IDQP_TAU_MAX, "idqp.tau_max") X(IDQP_MU, "idqp.mu") X(IDQP_D_FOOT, "idqp.d_foot") \
     X(IDQP_FZ_MIN, "idqp.fz_min") X(IDQP_Q_LIMITS, "idqp.q_min/q_max") \
-    X(IDQP_Q_MARGIN, "idqp.q_margin") X(IDQP_T_STOP, "idqp.t_stop") \
+    X(IDQP_Q_MARGIN, "idqp.q_margin") X(IDQP_T_STOP, "idqp.t_stop") X(IDQP_JL_DAMP, "idqp.jl_damp") \
     X(IDQP_MAX_ITER, "idqp.max_iter") \
     X(TICK_US, "tick_us") X(MPC_PERIOD_TICKS, "mpc_period_ticks") \
     X(MPC_ITERS_TICK, "mpc_iters_tick") X(Q_ABS_MAX, "q_abs_max") \

@@ -93,6 +93,8 @@ int bc_ctrl_cfg_validate(const bc_ctrl_cfg_t *c, int *field) {
         BC_CFG_CHECK(bc_isfinite(q->q_min[i]) && bc_isfinite(q->q_max[i])
                      && q->q_max[i] - q->q_min[i] > BC_R(2.0) * q->q_margin, IDQP_Q_LIMITS);
     BC_CFG_CHECK(pos(q->t_stop), IDQP_T_STOP);
+    for (i = 0; i < BC_NQ; i++)
+        BC_CFG_CHECK(q->jl_damp[i] >= BC_R(0.5) && q->jl_damp[i] <= BC_R(3.0), IDQP_JL_DAMP);
     BC_CFG_CHECK(q->max_iter >= 1 && q->max_iter <= BC_CTRL_QP_ITER_MAX, IDQP_MAX_ITER);
     /* Input checks and references. bc_mpc_setup accepts heights in (0.2, 3) m. */
     BC_CFG_CHECK(pos(c->q_abs_max), Q_ABS_MAX);

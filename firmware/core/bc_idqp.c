@@ -21,6 +21,7 @@ void bc_idqp_cfg_default(bc_idqp_cfg_t *c) {
     c->q_min[2] = BC_R(-2.0); c->q_max[2] = BC_R(0.6);
     c->q_margin = BC_R(0.05);
     c->t_stop = BC_R(0.1);
+    c->jl_damp[0] = BC_R(1.0); c->jl_damp[1] = BC_R(1.0); c->jl_damp[2] = BC_R(1.4142135623730951);
     c->max_iter = 2 * BC_QP_MMAX;
 }
 
@@ -118,11 +119,12 @@ void bc_idqp_solve(const bc_idqp_cfg_t *cfg, const bc_model_t *model, const bc_k
                     -hk[0] - df * fz0);
         }
         if (attempt < 1) {
-            /* q + qd T + qdd T^2/2 stays within [q_min + margin, q_max - margin]. */
+            /* q + c qd T + qdd T^2/2 stays within [q_min + margin, q_max - margin]. */
             real_t t = cfg->t_stop, c2 = BC_R(2.0) / (t * t);
             for (i = 0; i < BC_NQ; i++) {
-                real_t hi = c2 * (cfg->q_max[i] - cfg->q_margin - q[i] - qd[i] * t);
-                real_t lo = c2 * (cfg->q_min[i] + cfg->q_margin - q[i] - qd[i] * t);
+                real_t vt = cfg->jl_damp[i] * t;
+                real_t hi = c2 * (cfg->q_max[i] - cfg->q_margin - q[i] - qd[i] * vt);
+                real_t lo = c2 * (cfg->q_min[i] + cfg->q_margin - q[i] - qd[i] * vt);
                 add_row(qp, i == 0 ? BC_R(-1.0) : BC_R(0.0), i == 1 ? BC_R(-1.0) : BC_R(0.0),
                         i == 2 ? BC_R(-1.0) : BC_R(0.0), -hi);
                 add_row(qp, i == 0 ? BC_R(1.0) : BC_R(0.0), i == 1 ? BC_R(1.0) : BC_R(0.0),

@@ -8,7 +8,7 @@
  * plus w_du ||u - u_prev||^2 (no torque-magnitude term, so no steady-state bias).
  * Constraints (all linear in qdd): |u_i| <= tau_max; foot: f_z >= fz_min, |f_x| <= mu f_z,
  * |tau_ankle| <= d_foot f_z with f = m (Jc qdd + Jc_dot qd + g z); joint-limit avoidance
- * as acceleration bounds that stop each joint before its limit. */
+ * as acceleration bounds that stop each joint before its limit (jl_damp). */
 #ifndef BC_IDQP_H
 #define BC_IDQP_H
 #include "bc_types.h"
@@ -33,6 +33,11 @@ typedef struct {
     real_t q_min[BC_NQ], q_max[BC_NQ]; /* joint limits (rad) */
     real_t q_margin;        /* stop this far inside a limit (rad) */
     real_t t_stop;          /* look-ahead of the joint-limit bound (s) */
+    /* c_i in q + c qd T + qdd T^2/2 (zeta = c/sqrt 2 held at the bound): 1 is the seed's
+     * form; the hip's sqrt 2 approaches critically damped (its backward bow ran heavier
+     * torsos into the stop), the knee keeps 1 (hard starts straighten it into the
+     * margin and settle later if it is damped). */
+    real_t jl_damp[BC_NQ];
     int max_iter;           /* QP iteration cap */
 } bc_idqp_cfg_t;
 

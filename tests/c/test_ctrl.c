@@ -317,6 +317,8 @@ static void test_cfg_validate(void) {
     BC_BAD_CFG(cfg.idqp.w_ua_rec = BC_R(-1.0), IDQP_WEIGHTS,
                "idqp.w_h/w_t/w_l/w_ua/w_t_rec/w_l_rec/w_ua_rec");
     BC_BAD_CFG(cfg.idqp.t_stop = BC_R(0.0), IDQP_T_STOP, "idqp.t_stop");
+    BC_BAD_CFG(cfg.idqp.jl_damp[2] = BC_R(0.0), IDQP_JL_DAMP, "idqp.jl_damp");   /* no rate term */
+    BC_BAD_CFG(cfg.idqp.jl_damp[0] = nan, IDQP_JL_DAMP, "idqp.jl_damp");
     BC_BAD_CFG(cfg.model.mass[2] = BC_R(0.0), MODEL_MASS, "model.mass");
     /* the offset-free estimator */
     BC_BAD_CFG(cfg.qd_lpf_hz = BC_R(-1.0), QD_LPF_HZ, "qd_lpf_hz");

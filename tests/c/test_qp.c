@@ -143,7 +143,42 @@ static void test_idqp_cop_target(void) {
     }
 }
 
+/* The joint-limit bound: the hip 0.3 rad from its margin, closing at 4 rad/s, with the
+ * torso task pulling it on. The solution keeps q + c qd T + qdd T^2/2 at the bound for
+ * the hip's c (sqrt 2 by default: it brakes at -53 rad/s^2 where the seed's c = 1 asks
+ * for -20, which overshoots by about the margin). */
+static void test_idqp_hip_limit_damped(void) {
+    static bc_qp_t qp;
+    bc_model_t m;
+    bc_idqp_cfg_t cfg;
+    bc_kin_t k;
+    bc_idqp_ref_t ref;
+    bc_idqp_out_t o;
+    real_t q[3], qd[3] = { BC_R(0.0), BC_R(0.0), BC_R(4.0) }, qdd[2];
+    int c;
+    bc_model_default(&m);
+    BC_CHECK(bc_model_stance(&m, BC_R(0.9), q) == BC_OK);
+    for (c = 0; c < 2; c++) {
+        real_t t, bound;
+        bc_idqp_cfg_default(&cfg);
+        if (c == 0) cfg.jl_damp[2] = BC_R(1.0);
+        BC_CHECK_NEAR(cfg.jl_damp[1], 1.0, 1e-12);   /* the knee keeps the seed's form */
+        q[2] = cfg.q_max[2] - cfg.q_margin - BC_R(0.3);
+        bc_model_eval(&m, q, qd, &k);
+        idqp_ref(&ref, &k, BC_R(0.9), k.th[2] + BC_R(0.5), BC_R(0.0), BC_R(1.0));
+        bc_idqp_solve(&cfg, &m, &k, q, qd, &ref, &qp, &o);
+        BC_CHECK(o.err == BC_OK && !(o.flags & BC_IDQP_F_DROP_JL));
+        t = cfg.t_stop;
+        bound = BC_R(2.0) / (t * t) * (cfg.q_max[2] - cfg.q_margin - q[2] - cfg.jl_damp[2] * qd[2] * t);
+        BC_CHECK_NEAR(o.qdd[2], bound, (BC_REAL_IS_FLOAT ? 1e-2 : 1e-6) * (1.0 + fabs((double)bound)));
+        qdd[c] = o.qdd[2];
+    }
+    BC_CHECK_NEAR(qdd[0], -20.0, (BC_REAL_IS_FLOAT ? 1e-2 : 1e-6) * 20.0);
+    BC_CHECK(qdd[1] < BC_R(-50.0));
+}
+
 const bc_test_case_t bc_tests_qp[] = {
     {"random_kkt", test_qp_random_kkt}, {"infeasible", test_qp_infeasible},
-    {"idqp_kkt", test_idqp_kkt}, {"idqp_cop_target", test_idqp_cop_target} };
-const int bc_tests_qp_count = 4;
+    {"idqp_kkt", test_idqp_kkt}, {"idqp_cop_target", test_idqp_cop_target},
+    {"idqp_hip_limit_damped", test_idqp_hip_limit_damped} };
+const int bc_tests_qp_count = 5;
