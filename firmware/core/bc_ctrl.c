@@ -347,8 +347,10 @@ static void offset_free(bc_ctrl_t *c, real_t dt) {
      * an innovation above est_l_gate is an impulse, and the measured L is taken as it
      * is for est_l_hold. est_l_omega = 0: always the measured L. */
     err = e->s[1] - e->L_f;
-    if (bc_fabs(err) > cfg->est_l_gate) e->l_hold = cfg->est_l_hold;
-    if (cfg->est_l_omega <= BC_R(0.0) || e->l_hold > BC_R(0.0)) {
+    if (bc_fabs(err) > cfg->est_l_gate) {
+        e->L_f = e->s[1];
+        e->l_hold = bc_max(cfg->est_l_hold - dt, BC_R(0.0));   /* this tick counts */
+    } else if (cfg->est_l_omega <= BC_R(0.0) || e->l_hold > BC_R(0.0)) {
         e->L_f = e->s[1];
         e->l_hold = bc_max(e->l_hold - dt, BC_R(0.0));
     } else {

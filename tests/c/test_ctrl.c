@@ -159,6 +159,51 @@ static void test_mpc_ankle_bound_follows_load(void) {
     BC_CHECK(ctrl.xfer.snap.k_load == ctrl.isr.k_load);
 }
 
+/* The MPC's L: a step of the measured L below est_l_gate (an encoder LSB) reaches the
+ * plan as the filter's 1/est_l_omega lag; one above it (a push) at once, and for est_l_hold
+ * after it even when the next steps are small; est_l_hold = 0 still restarts on the step. */
+static void test_mpc_l_filter(void) {
+    bc_input_t in;
+    bc_output_t o;
+    real_t q[3], l0, dl;
+    uint32_t seq = 1u;
+    int k, hold;
+    for (hold = 0; hold < 2; hold++) {
+        bc_ctrl_cfg_default(&cfg);
+        if (!hold) cfg.est_l_hold = BC_R(0.0);
+        BC_CHECK(bc_model_stance(&cfg.model, BC_R(0.9), q) == BC_OK);
+        BC_CHECK(bc_ctrl_init(&ctrl, &cfg) == BC_OK);
+        for (k = 0; k < 20; k++) { make_input(&in, seq++, q); bc_ctrl_fast_step(&ctrl, &in, &o); }
+        BC_CHECK(o.mode == BC_MODE_BALANCE);
+        l0 = ctrl.isr.s[1];
+        /* small: an ankle velocity step that moves L by about half the gate */
+        make_input(&in, seq++, q);
+        in.qd[0] = BC_R(0.01);
+        bc_ctrl_fast_step(&ctrl, &in, &o);
+        dl = ctrl.isr.s[1] - l0;
+        BC_CHECK(bc_fabs(dl) > BC_R(0.1) && bc_fabs(dl) < cfg.est_l_gate);
+        BC_CHECK(bc_fabs(ctrl.xfer.snap.s[1] - l0) < BC_R(0.1) * bc_fabs(dl));
+        /* large: a push-sized step, taken at once */
+        make_input(&in, seq++, q);
+        in.qd[0] = BC_R(0.3);
+        bc_ctrl_fast_step(&ctrl, &in, &o);
+        BC_CHECK(bc_fabs(ctrl.isr.s[1] - l0) > cfg.est_l_gate);
+        BC_CHECK(ctrl.xfer.snap.s[1] == ctrl.isr.s[1]);
+        /* 20 ms on (the velocity low-pass settles), then a small change: measured while
+         * the hold lasts, filtered without it */
+        for (k = 0; k < 20; k++) {
+            make_input(&in, seq++, q);
+            in.qd[0] = BC_R(0.3);
+            bc_ctrl_fast_step(&ctrl, &in, &o);
+        }
+        make_input(&in, seq++, q);
+        in.qd[0] = BC_R(0.31);
+        bc_ctrl_fast_step(&ctrl, &in, &o);
+        if (hold) BC_CHECK(ctrl.xfer.snap.s[1] == ctrl.isr.s[1]);
+        else BC_CHECK(ctrl.xfer.snap.s[1] != ctrl.isr.s[1]);
+    }
+}
+
 /* Recovery blend: full at a capture point past rec_cp_hi (torso reference pulled to the
  * measured torso, MPC L_c bound widened), released at exactly 1/rec_release_s per second,
  * nominal again (bound restored) once released. */
@@ -531,6 +576,7 @@ const bc_test_case_t bc_tests_ctrl[] = {
     {"recovery_rise", test_recovery_rise},
     {"mode_machine", test_mode_machine}, {"faults_config", test_faults_config},
     {"split_handoff", test_split_handoff}, {"mpc_ankle_bound_follows_load", test_mpc_ankle_bound_follows_load},
+    {"mpc_l_filter", test_mpc_l_filter},
     {"cfg_validate", test_cfg_validate},
     {"closed_loop_caps", test_closed_loop_caps}, {"reject_streak", test_reject_streak},
     {"drop_foot_fault", test_drop_foot_fault}, {"init_unconfigured", test_init_unconfigured},
