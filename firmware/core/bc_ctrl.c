@@ -213,16 +213,15 @@ void bc_ctrl_reset(bc_ctrl_t *c) {
  * the load scale's share of it. */
 static real_t foot_scale(const bc_ctrl_t *c) {
     const bc_ctrl_cfg_t *cfg = c->cfg;
-    real_t mg = bc_model_total_mass(&cfg->model) * cfg->model.g * c->isr.k_load;
-    real_t lack = bc_fabs(c->isr.wz_hat) / mg;
+    const real_t mg0 = bc_model_total_mass(&cfg->model) * cfg->model.g;   /* model (N) */
+    real_t lack = bc_fabs(c->isr.wz_hat) / (mg0 * c->isr.k_load);
     /* Evidence that the robot is not the model, 0..1: a load scale est_ev_k off 1 or a
      * COM error est_ev_x (m) found by the ALIP observer counts fully. The force-noise
      * and torque-constant allowances scale with it, so the model's own robot keeps the
      * whole foot and a robot that is seen to differ keeps a margin for what it may
      * differ in that no observer sees (its motors' torque constants). */
     const real_t ev_k = bc_fabs(c->isr.k_load - BC_R(1.0)) / cfg->est_ev_k;
-    real_t ev = ev_k + bc_fabs(c->isr.w_hat) / (bc_model_total_mass(&cfg->model) * cfg->model.g
-                                          * cfg->est_ev_x);
+    real_t ev = ev_k + bc_fabs(c->isr.w_hat) / (mg0 * cfg->est_ev_x);
     real_t f;
     ev = bc_clamp(ev, BC_R(0.0), BC_R(1.0));
     /* The unseen load goes with the load scale's own evidence only: a push moves w (and
@@ -301,7 +300,8 @@ static void offset_free(bc_ctrl_t *c, real_t dt) {
     bc_isr_state_t *e = &c->isr;
     const real_t mt = bc_model_total_mass(&cfg->model), mg = mt * cfg->model.g;
     const real_t wo = cfg->est_w_omega, wz = cfg->est_z_omega;
-    real_t err, km = e->k_load * mt, g;
+    real_t err, km = e->k_load * mt, g, ldot;
+    int impulse;
     if (!e->est_init || e->mode != BC_MODE_BALANCE) {
         /* Not balancing: hold the estimates, start the observers from the measurement. */
         e->L_hat = e->L_f = e->s[1];
@@ -336,25 +336,25 @@ static void offset_free(bc_ctrl_t *c, real_t dt) {
      * est_w_gate_rec by the recovery): a jump of L that no moment of the model's size
      * explains is an impulse (a push), and the observer restarts from the measured L
      * instead of winding w up on it. */
+    ldot = mg * e->s[0] - e->tau[0];   /* the model's L_dot without w (N m) */
     err = e->s[1] - e->L_hat;
     if (bc_fabs(err) > cfg->est_w_gate + e->recover * (cfg->est_w_gate_rec - cfg->est_w_gate)) {
         e->L_hat = e->s[1];
     } else {
-        e->L_hat += dt * (mg * e->s[0] - e->tau[0] + e->w_hat + BC_R(2.0) * wo * err);
+        e->L_hat += dt * (ldot + e->w_hat + BC_R(2.0) * wo * err);
         e->w_hat = bc_clamp(e->w_hat + dt * wo * wo * err, -cfg->est_w_max, cfg->est_w_max);
     }
     /* The MPC's L: the same prediction (with this tick's w), corrected at est_l_omega;
      * an innovation above est_l_gate is an impulse, and the measured L is taken as it
-     * is for est_l_hold. est_l_omega = 0: always the measured L. */
+     * is for est_l_hold, this tick included. est_l_omega = 0: always the measured L. */
     err = e->s[1] - e->L_f;
-    if (bc_fabs(err) > cfg->est_l_gate) {
-        e->L_f = e->s[1];
-        e->l_hold = bc_max(cfg->est_l_hold - dt, BC_R(0.0));   /* this tick counts */
-    } else if (cfg->est_l_omega <= BC_R(0.0) || e->l_hold > BC_R(0.0)) {
+    impulse = bc_fabs(err) > cfg->est_l_gate;
+    if (impulse) e->l_hold = cfg->est_l_hold;
+    if (impulse || e->l_hold > BC_R(0.0) || cfg->est_l_omega <= BC_R(0.0)) {
         e->L_f = e->s[1];
         e->l_hold = bc_max(e->l_hold - dt, BC_R(0.0));
     } else {
-        e->L_f += dt * (mg * e->s[0] - e->tau[0] + e->w_hat + cfg->est_l_omega * err);
+        e->L_f += dt * (ldot + e->w_hat + cfg->est_l_omega * err);
     }
     /* Torso: only in quiet standing (capture point within est_cp_still of the ankle,
      * every |qd| < est_qd_still), where the commanded hip torque is the real torso's
