@@ -18,6 +18,7 @@ scenario is refused before any simulation, with exit status 2.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import importlib.util
 import os
@@ -52,6 +53,10 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR")
 
 
+ORACLE_HELP = ("diagnostic (inproc): tell the controller each run's plant masses and "
+               "lengths, to separate estimation from the recovery's own limits")
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m sim_bridge", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -65,6 +70,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="override the scenario file's seed")
     p.add_argument("--video", action="store_true", help="also render DIR/run.mp4")
     p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--oracle-model", action="store_true", help=ORACLE_HELP)
 
     p = sub.add_parser("campaign", help="many runs in parallel")
     _common(p)
@@ -72,6 +78,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--first", type=int, default=0, help="first run index")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--executor", default="local", help="local or dask://HOST:PORT")
+    p.add_argument("--base-seed", type=int, default=None,
+                   help="override the scenario file's seed (tuning on other draws)")
+    p.add_argument("--oracle-model", action="store_true", help=ORACLE_HELP)
     p.add_argument("--save-runs", action="store_true",
                    help="keep every run's run.npz and run.json under DIR/runs/")
     p.add_argument("--no-progress", action="store_true")
@@ -105,7 +114,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     tr = make_transport(a.transport, scn.controller)
     try:
         r = run_scenario(scn, a.seed, tr, a.out, plots=not a.no_plots, video=a.video,
-                         seed=a.base_seed)
+                         seed=a.base_seed, oracle_model=a.oracle_model)
     finally:
         tr.close()
     r["transport"] = a.transport
@@ -127,12 +136,23 @@ def cmd_campaign(a: argparse.Namespace) -> int:
     if not _executor_ok(a.executor):
         return _fail(f"--executor must be 'local' or 'dask://HOST:PORT', not {a.executor!r}")
     scn = _scenario(a)
+    if a.base_seed is not None:
+        scn = dataclasses.replace(scn, seed=a.base_seed)
     runs = scn.runs if a.runs is None else a.runs
-    if runs < 1 or a.workers < 1:
-        return _fail("--runs and --workers must be >= 1")
+    if runs < 1 or a.workers < 1 or a.first < 0:
+        return _fail("--runs and --workers must be >= 1, --first >= 0")
+    if a.oracle_model:
+        from .runner import oracle_refusal
+        if a.transport != "inproc":
+            return _fail("--oracle-model needs --transport inproc (the firmware's model is "
+                         "built in)")
+        why = oracle_refusal(scn.draw(a.first).plant)
+        if why:
+            return _fail(why)
     summary, _ = campaign(scn, runs, workers=a.workers, executor=a.executor,
                           transport=a.transport, out_dir=a.out, save_runs=a.save_runs,
-                          progress=not a.no_progress)
+                          progress=not a.no_progress, first=a.first,
+                          oracle_model=a.oracle_model)
     print(summary_table(summary["scenario"], summary, summary["wall_s"]))
     print(json_dumps(summary))
     return 0

@@ -20,6 +20,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import dataclasses
+import math
 import sys
 import time
 import traceback
@@ -39,7 +40,7 @@ class ExecutorUnavailable(RuntimeError):
 
 
 def run_one(scn: Scenario, index: int, transport: str = "inproc", out_dir: str | None = None,
-            save_runs: bool = False) -> dict[str, Any]:
+            save_runs: bool = False, oracle_model: bool = False) -> dict[str, Any]:
     """One campaign task (module level, so process pools and dask can pickle it).
 
     Never raises: an exception becomes a failed run with an "error" field.
@@ -48,7 +49,7 @@ def run_one(scn: Scenario, index: int, transport: str = "inproc", out_dir: str |
     try:
         tr = make_transport(transport, scn.controller)
         try:
-            r = run_scenario(scn, index, tr, run_dir, plots=False)
+            r = run_scenario(scn, index, tr, run_dir, plots=False, oracle_model=oracle_model)
         finally:
             tr.close()
     except Exception as e:  # noqa: BLE001 - reported per run, the campaign goes on
@@ -83,12 +84,12 @@ def make_executor(spec: str, workers: int) -> Iterator[cf.Executor]:
 
 def run_campaign(scn: Scenario, runs: int, executor: cf.Executor, *, transport: str = "inproc",
                  out_dir: Path | None = None, save_runs: bool = False, first: int = 0,
-                 progress: bool = True) -> list[dict[str, Any]]:
+                 progress: bool = True, oracle_model: bool = False) -> list[dict[str, Any]]:
     """Runs first..first+runs-1 on the executor, with a tqdm bar on stderr; sorted results."""
     from tqdm import tqdm
 
     futs = [executor.submit(run_one, scn, i, transport, str(out_dir) if out_dir else None,
-                            save_runs) for i in range(first, first + runs)]
+                            save_runs, oracle_model) for i in range(first, first + runs)]
     results = []
     fails = 0
     tty = sys.stderr.isatty()
@@ -110,6 +111,23 @@ def _pct(x: list[float], q: float) -> float | None:
 
 def _max(x: list[float]) -> float | None:
     return float(max(x)) if x else None
+
+
+# Bands of the real capture point at the release (m): nominal RIST passes every start of
+# the first four and none of the last (docs/firmware.md "Model error").
+CP0_BANDS = (0.0, 0.05, 0.07, 0.09, 0.11, math.inf)
+
+
+def by_initial_capture_point(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Runs, passes and clean runs per band of |initial_capture_point_m| (CP0_BANDS)."""
+    out = []
+    for lo, hi in zip(CP0_BANDS[:-1], CP0_BANDS[1:]):
+        rs = [r for r in results if r.get("initial_capture_point_m") is not None
+              and lo <= abs(r["initial_capture_point_m"]) < hi]
+        out.append({"lo_m": lo, "hi_m": None if math.isinf(hi) else hi, "runs": len(rs),
+                    "successes": sum(1 for r in rs if r.get("success")),
+                    "clean_runs": sum(1 for r in rs if r.get("clean"))})
+    return out
 
 
 def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
@@ -161,6 +179,7 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
         "clean_rate": (len(clean) / n) if n else None,
         "criteria": sorted({r["criteria"]["set"] for r in good if "criteria" in r}),
         "fault_runs": sum(1 for r in good if r.get("faults")),
+        "by_initial_capture_point": by_initial_capture_point(good),
         "mpc": {"solves": total, "break_codes": codes,
                 "break_code_share": {c: v / total for c, v in codes.items()} if total else {},
                 "iterations": {"mean": float(np.mean(it_mean)) if it_mean else None,
@@ -172,6 +191,11 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _fmt(x: Any, scale: float = 1.0, digits: int = 3) -> str:
     return "-" if x is None else f"{x * scale:.{digits}f}"
+
+
+def _band(b: dict[str, Any]) -> str:
+    hi = "" if b["hi_m"] is None else f"{1e3 * b['hi_m']:.0f}"
+    return f"{1e3 * b['lo_m']:.0f}-{hi} mm {b['successes']}/{b['clean_runs']}/{b['runs']}"
 
 
 def summary_table(name: str, agg: dict[str, Any], wall_s: float | None = None) -> str:
@@ -196,7 +220,11 @@ def summary_table(name: str, agg: dict[str, Any], wall_s: float | None = None) -
             f" ({', '.join(map(str, a['foot_violation_seeds'][:20]))}"
             f"{' ...' if len(a['foot_violation_seeds']) > 20 else ''})"
             if a.get("foot_violation_seeds") else "")),
-        ("criteria", ", ".join(a.get("criteria") or ["-"])),
+        ("criteria", ", ".join(a.get("criteria") or ["-"])
+         + ("; oracle model: the height check is the nominal model's, which the controller "
+            "was not given (read the clean rate)" if a.get("oracle_model") else "")),
+        ("pass/clean/runs by real |cp| at release",
+         "  ".join(_band(b) for b in a.get("by_initial_capture_point", []) if b["runs"]) or "-"),
         ("worst final |x_c| / |h-h_ref| / |torso|",
          f"{_fmt(wf['x_c_m'], 1e3, 2)} mm / {_fmt(wf['h_m'], 1e3, 2)} mm / "
          f"{_fmt(wf['torso_rad'], 1, 4)} rad"),
@@ -224,17 +252,24 @@ def summary_table(name: str, agg: dict[str, Any], wall_s: float | None = None) -
 
 def campaign(scn: Scenario, runs: int, *, workers: int = 2, executor: str = "local",
              transport: str = "inproc", out_dir: Path | None = None, save_runs: bool = False,
-             progress: bool = True) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Run a campaign; write out_dir/campaign.json and runs.jsonl; return (summary, runs)."""
+             progress: bool = True, oracle_model: bool = False,
+             first: int = 0) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Run a campaign; write out_dir/campaign.json and runs.jsonl; return (summary, runs).
+
+    oracle_model: every run's controller is told its plant's masses and lengths
+    (runner.tell_plant_model), a diagnostic recorded in the summary.
+    """
     t0 = time.perf_counter()
     with make_executor(executor, workers) as ex:
         results = run_campaign(scn, runs, ex, transport=transport, out_dir=out_dir,
-                               save_runs=save_runs, progress=progress)
+                               save_runs=save_runs, progress=progress, first=first,
+                               oracle_model=oracle_model)
     wall = time.perf_counter() - t0
     agg = aggregate(results)
     summary = {"scenario": scn.name or scn.kind, "kind": scn.kind, "seed": scn.seed,
                "duration_s": scn.duration_s, "executor": executor, "workers": workers,
-               "transport": transport, "wall_s": round(wall, 2), **agg}
+               "transport": transport, "first": first, "oracle_model": oracle_model,
+               "wall_s": round(wall, 2), **agg}
     if out_dir is not None:
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)

@@ -19,10 +19,19 @@ class InprocTransport:
         self.reset(settings or ControllerSettings())
 
     def reset(self, settings: ControllerSettings) -> None:
+        """A fresh core with the nominal model (whatever tell_model gave the last one)."""
         self.settings = settings
         self.ctrl = Controller(precision=settings.precision, solver=settings.solver,
                                horizon=settings.horizon,
                                mpc_period_ticks=settings.mpc_period_ticks)
+
+    def tell_model(self, mass_kg, length_m) -> None:
+        """Set the core's link masses (kg) and lengths (m), shank to torso, and re-initialise
+        it (the core's configuration check applies: a bad value raises ValueError)."""
+        assert self.ctrl is not None
+        for j in range(3):
+            self.ctrl.set(f"model_mass{j}", float(mass_kg[j]))
+            self.ctrl.set(f"model_len{j}", float(length_m[j]))
 
     def step(self, inp: StepInput) -> StepOutput:
         t0 = time.perf_counter_ns()

@@ -292,6 +292,11 @@ _NOM_LEN = np.array([0.5, 0.5, 0.6])
 _NOM_MASS = np.array([5.0, 5.0, 30.0])
 
 
+def plant_link_model(cfg: PlantConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The plant's link masses (kg) and lengths (m), shank to torso: the nominal ones scaled."""
+    return _NOM_MASS * np.asarray(cfg.mass_scale, float), _NOM_LEN * np.asarray(cfg.length_scale, float)
+
+
 def nominal_com(q: Sequence[float]) -> np.ndarray:
     """The nominal model's COM [x, z] (m) in the foot frame, from joint angles q (rad)."""
     th = np.cumsum(np.asarray(q, dtype=float))

@@ -31,7 +31,8 @@ import mujoco
 import numpy as np
 
 from . import metrics
-from .plant import Plant, PushSpec, Recorder, mismatched_keys, plant_json
+from .plant import (Plant, PlantConfig, PushSpec, Recorder, mismatched_keys, plant_json,
+                    plant_link_model)
 from .scenario import Scenario, ScenarioError, parse, read_text
 from .transport import ControllerSettings, StepInput, Transport
 
@@ -107,10 +108,36 @@ def _failed_hard(meas: Any, report: Any, out: Any, tau_max: np.ndarray) -> bool:
                 or report.slipped or np.any(np.abs(out.tau) > tau_max + 1e-9))
 
 
+def oracle_refusal(cfg: PlantConfig) -> str | None:
+    """Why the controller's model cannot be told this plant (None: it can)."""
+    bad = [k for k in ("payload_kg", "com_offset") if k in mismatched_keys(cfg)]
+    return (f"oracle_model: the controller's model cannot hold {', '.join(bad)} (each "
+            f"link's COM at its midpoint, no payload)") if bad else None
+
+
+def tell_plant_model(transport: Transport, cfg: PlantConfig) -> dict[str, list[float]]:
+    """Give the controller the plant's link masses (kg) and lengths (m); return them.
+
+    Only errors that the controller's model can hold: a payload or moved link COMs (the
+    model puts each COM at its link's midpoint) are refused, and so is a transport that
+    cannot re-configure the core between runs (HIL, PIL: the firmware's model is built in).
+    """
+    why = oracle_refusal(cfg)
+    if why:
+        raise ScenarioError(why)
+    tell = getattr(transport, "tell_model", None)
+    if tell is None:
+        raise TransportUnavailable(f"oracle_model needs a transport that can re-configure the "
+                                   f"core (inproc), not {type(transport).__name__}")
+    mass, length = plant_link_model(cfg)
+    tell(mass, length)
+    return {"mass_kg": [float(x) for x in mass], "length_m": [float(x) for x in length]}
+
+
 def run_scenario(scn: Scenario, run_index: int, transport: Transport, out_dir: Path | None,
                  *, plots: bool = True, video: bool = False, seed: int | None = None,
-                 stop_on_fail: bool = False, video_kw: dict[str, Any] | None = None
-                 ) -> dict[str, Any]:
+                 stop_on_fail: bool = False, video_kw: dict[str, Any] | None = None,
+                 oracle_model: bool = False) -> dict[str, Any]:
     """Run `scn.draw(run_index)` closed loop through `transport`; return the run JSON.
 
     seed: overrides the scenario's base seed (the draw is from [seed, run_index]).
@@ -119,6 +146,10 @@ def run_scenario(scn: Scenario, run_index: int, transport: Transport, out_dir: P
     height, max_s) there. stop_on_fail: end the run at the first tick that already fails it
     (fault, joint limit, foot violation, branch flip, torque over limit); the JSON then
     covers the ticks run and says `stopped_early`. Used by the push sweep.
+    oracle_model: tell the controller the drawn plant's link masses and lengths before the
+    run (inproc only; a diagnostic: how much of a mismatch campaign's failures is
+    estimation, and how much is beyond the recovery itself). The run JSON then carries
+    `oracle_model`, and its pass criteria are unchanged.
     """
     if seed is not None:
         scn = dataclasses.replace(scn, seed=int(seed))
@@ -137,6 +168,10 @@ def run_scenario(scn: Scenario, run_index: int, transport: Transport, out_dir: P
         fill[0] = float(np.clip(fill[0], -edge, edge))
         meas = plant.reset(spec.q0, spec.qd0, tau_fill=fill, pushes=pushes)
     transport.reset(scn.controller)
+    told = tell_plant_model(transport, spec.plant) if oracle_model else None
+    # The real capture point at the release (m, x + xd / omega, omega = sqrt(g / z)):
+    # where a run starts against the foot, whatever the controller's model says.
+    cp0 = float(meas.com[0] + meas.com_vel[0] / math.sqrt(plant.g / meas.com[1]))
     rec = Recorder()
     ref = scn.reference
     n_ticks = int(round(scn.duration_s / plant.dt))
@@ -165,8 +200,10 @@ def run_scenario(scn: Scenario, run_index: int, transport: Transport, out_dir: P
                   duration_s=float(scn.duration_s), ticks=len(rec.rows),
                   stopped_early=stopped_early, wall_s=round(wall, 3),
                   realtime_factor=round(len(rec.rows) * plant.dt / wall, 2) if wall else None,
-                  plant=plant_json(spec.plant),
+                  plant=plant_json(spec.plant), initial_capture_point_m=cp0,
                   q0=[float(x) for x in spec.q0], qd0=[float(x) for x in spec.qd0])
+    if told is not None:
+        result["oracle_model"] = told
     if out_dir is not None:
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)

@@ -125,6 +125,24 @@ def test_missing_file_and_bad_executor(tmp_path: Path) -> None:
     assert p.returncode == 2 and "--executor" in p.stderr
 
 
+def test_campaign_first_base_seed_and_oracle(tmp_path: Path) -> None:
+    p = sb("campaign", SCEN / "mismatch.toml", "--runs", "2", "--first", "5", "--base-seed",
+           "1000", "--duration", "0.3", "--workers", "2", "--oracle-model", "--out", tmp_path)
+    s = last_json(p)
+    assert s["seed"] == 1000 and s["first"] == 5 and s["oracle_model"] is True
+    rows = [json.loads(x) for x in (tmp_path / "runs.jsonl").read_text().splitlines()]
+    assert [(r["run_index"], r["seed"]) for r in rows] == [(5, 1000), (6, 1000)]
+    for r in rows:       # each run's own plant, told: the nominal link masses scaled
+        ms = r["plant"]["mass_scale"]
+        assert r["oracle_model"]["mass_kg"] == pytest.approx([5 * ms[0], 5 * ms[1], 30 * ms[2]])
+    assert sum(b["runs"] for b in s["by_initial_capture_point"]) == 2
+    p = sb("campaign", SCEN / "mismatch.toml", "--runs", "1", "--oracle-model",
+           "--transport", "lcm")
+    assert p.returncode == 2 and "inproc" in p.stderr
+    p = sb("campaign", SCEN / "payload.toml", "--runs", "1", "--oracle-model")
+    assert p.returncode == 2 and "payload_kg" in p.stderr
+
+
 def check_campaign(s: dict, runs: int) -> None:
     assert s["runs"] == runs and 0.0 <= s["success_rate"] <= 1.0
     assert s["successes"] == runs - len(s["failing_seeds"])

@@ -41,6 +41,41 @@ def torso_com_height(q: np.ndarray) -> float:
     return float(0.5 * math.sin(th[0]) + 0.5 * math.sin(th[1]) + 0.3 * math.sin(th[2]))
 
 
+# ---------------------------------------------------------------- the oracle diagnostic
+def test_oracle_model_tells_the_controller_its_plant(tmp_path):
+    """--oracle-model: the controller's COM is the real one; without it, off by centimetres."""
+    text = ('kind = "rist"\nduration_s = 0.02\n[plant]\n'
+            'mass_scale = [1.2, 0.8, 1.15]\nlength_scale = [0.92, 1.08, 1.05]\n')
+    scn = scenario.loads(text)
+    got = {}
+    for oracle in (False, True):
+        tr = make_transport("inproc", scn.controller)
+        try:
+            res = run_scenario(scn, 0, tr, tmp_path / str(oracle), plots=False,
+                               oracle_model=oracle)
+        finally:
+            tr.close()
+        with np.load(tmp_path / str(oracle) / "run.npz") as z:
+            got[oracle] = (res, z["com_ctrl"][0].copy(), z["com"][0].copy(), z["com_vel"][0])
+    res, ctrl, real, vel = got[True]
+    assert res["oracle_model"] == {"mass_kg": pytest.approx([6.0, 4.0, 34.5]),
+                                   "length_m": pytest.approx([0.46, 0.54, 0.63])}
+    assert np.abs(ctrl - real).max() < 1e-6
+    assert np.abs(got[False][1] - real).max() > 0.01 and "oracle_model" not in got[False][0]
+    assert res["initial_capture_point_m"] == pytest.approx(
+        real[0] + vel[0] / math.sqrt(G / real[1]))
+
+
+def test_oracle_model_refuses_what_the_model_cannot_hold():
+    from sim_bridge.runner import TransportUnavailable, tell_plant_model
+    with pytest.raises(scenario.ScenarioError, match="payload_kg"):
+        tell_plant_model(make_transport("inproc"), PlantConfig(payload_kg=5.0))
+    with pytest.raises(scenario.ScenarioError, match="com_offset"):
+        tell_plant_model(make_transport("inproc"), PlantConfig(com_offset=(0.5, 0.4, 0.5)))
+    with pytest.raises(TransportUnavailable, match="inproc"):
+        tell_plant_model(object(), PlantConfig(mass_scale=(1.1, 1.0, 1.0)))
+
+
 # ---------------------------------------------------------------- the plant's errors
 def test_plant_error_keys_change_the_robot():
     nom = Plant(PlantConfig())

@@ -222,6 +222,22 @@ def test_aggregate_and_table() -> None:
     assert "50.0 %" in t and "1, 3" in t and "-1:4" in t
 
 
+def test_campaign_counts_runs_by_initial_capture_point() -> None:
+    rs = [dict(_fake_run(i, ok, {"1": 1}, 1.0, 1e-3), initial_capture_point_m=cp,
+               clean=clean)
+          for i, (ok, clean, cp) in enumerate([(True, True, 0.01), (True, True, -0.049),
+                                               (False, True, 0.05), (False, False, -0.095),
+                                               (False, False, 0.11), (False, False, -0.2)])]
+    bands = camp.aggregate(rs)["by_initial_capture_point"]
+    assert [(b["lo_m"], b["hi_m"]) for b in bands] == [
+        (0.0, 0.05), (0.05, 0.07), (0.07, 0.09), (0.09, 0.11), (0.11, None)]
+    assert [(b["successes"], b["clean_runs"], b["runs"]) for b in bands] == [
+        (2, 2, 2), (0, 1, 1), (0, 0, 0), (0, 0, 1), (0, 0, 2)]
+    t = camp.summary_table("x", dict(camp.aggregate(rs), oracle_model=True))
+    assert "0-50 mm 2/2/2  50-70 mm 0/1/1  90-110 mm 0/0/1  110- mm 0/0/2" in t
+    assert "70-90" not in t and "oracle model" in t
+
+
 def test_bisection_finds_the_threshold(monkeypatch: pytest.MonkeyPatch) -> None:
     limits = {1: 13.7, -1: 4.2}
     calls = []
