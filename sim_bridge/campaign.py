@@ -113,8 +113,9 @@ def _max(x: list[float]) -> float | None:
     return float(max(x)) if x else None
 
 
-# Bands of the real capture point at the release (m): nominal RIST passes every start of
-# the first four and none of the last (docs/firmware.md "Model error").
+# Bands of the real capture point at the release (m). Nominal RIST from seed 6's starts
+# passes every start below 90 mm, 14 of 16 at 90-110 and 1 of 17 beyond
+# (docs/firmware.md "How far estimation can go").
 CP0_BANDS = (0.0, 0.05, 0.07, 0.09, 0.11, math.inf)
 
 
